@@ -1,0 +1,1 @@
+"""Keypoint extractors (SuperPoint-style network, ORB) and descriptor matching."""

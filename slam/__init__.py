@@ -1,0 +1,1 @@
+"""Tracking, mapping, place recognition, the GTSAM back end, evaluation and the `slam` command line."""

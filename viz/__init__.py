@@ -1,0 +1,1 @@
+"""Inspection and reporting: rerun logging, plots, report tables."""
