@@ -1,0 +1,119 @@
+"""rerun recording of a SLAM run: images with keypoints and matches, camera, trajectories, map, loops, latencies.
+
+Everything is logged on the `frame` sequence timeline (and `time` in seconds) so the viewer scrubs frame by frame.
+The recording streams to a temporary file that becomes FILE.rrd on close, so a crash never leaves a torn file while
+an interrupted run (closed in a `finally`) keeps what it logged.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from datasets.camera import Camera
+from datasets.trajectory import Trajectory
+
+APPLICATION_ID = "clear_ir_slam"  # rerun application ids may not contain dots
+
+
+def blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="map and trajectory", origin="world"),
+            rrb.Vertical(
+                rrb.Spatial2DView(name="raw IR", origin="images/raw"),
+                rrb.Spatial2DView(name="preprocessed + keypoints", origin="images/preprocessed"),
+                rrb.TimeSeriesView(name="latency (ms)", origin="latency"),
+                rrb.TimeSeriesView(name="tracking", origin="tracking"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+class RunLogger:
+    """Logs one run into an .rrd file; use as a context manager."""
+
+    def __init__(self, path: str | Path, camera: Camera, name: str = "run"):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(f".{self.path.name}.tmp.rrd")
+        self.camera = camera
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=name)
+        self.rec.save(str(self._tmp))
+        self.rec.send_blueprint(blueprint())
+        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._positions: list[np.ndarray] = []
+
+    def _time(self, index: int, t: float) -> None:
+        self.rec.set_time("frame", sequence=index)
+        self.rec.set_time("time", duration=float(t))
+
+    def log_ground_truth(self, traj: Trajectory) -> None:
+        self.rec.log("world/ground_truth", rr.LineStrips3D([traj.positions], colors=[(80, 200, 80)]), static=True)
+
+    def log_frame(
+        self,
+        index: int,
+        t: float,
+        raw: np.ndarray,
+        preprocessed: np.ndarray,
+        keypoints: np.ndarray,
+        T_world_cam: np.ndarray | None,
+        state: str,
+        latencies_ms: dict[str, float],
+        matches: tuple[np.ndarray, np.ndarray] | None = None,
+        n_inliers: int = 0,
+    ) -> None:
+        """One frame; `matches` is (previous-frame pixels M×2, current pixels M×2) drawn as flow lines."""
+        self._time(index, t)
+        rec = self.rec
+        rec.log("images/raw", rr.Image(raw))
+        rec.log("images/preprocessed", rr.Image(preprocessed))
+        rec.log("images/preprocessed/keypoints", rr.Points2D(keypoints, radii=1.5, colors=[(255, 200, 0)]))
+        if matches is not None and len(matches[0]):
+            strips = np.stack([matches[0], matches[1]], axis=1)
+            rec.log("images/preprocessed/matches", rr.LineStrips2D(strips, colors=[(0, 200, 255)], radii=0.5))
+        else:
+            rec.log("images/preprocessed/matches", rr.Clear(recursive=False))
+        for stage, ms in latencies_ms.items():
+            rec.log(f"latency/{stage}", rr.Scalars(ms))
+        rec.log("tracking/inliers", rr.Scalars(n_inliers))
+        rec.log("tracking/state", rr.TextLog(state))
+        if T_world_cam is not None:
+            c = self.camera
+            rec.log("world/camera", rr.Transform3D(translation=T_world_cam[:3, 3], mat3x3=T_world_cam[:3, :3]))
+            rec.log("world/camera", rr.Pinhole(focal_length=[c.fx, c.fy], principal_point=[c.cx, c.cy],
+                                               width=c.width, height=c.height, camera_xyz=rr.ViewCoordinates.RDF,
+                                               image_plane_distance=0.3))
+            rec.log("world/camera/image", rr.Image(preprocessed))
+            self._positions.append(T_world_cam[:3, 3].copy())
+            rec.log("world/estimate", rr.LineStrips3D([np.array(self._positions)], colors=[(230, 80, 60)]))
+
+    def log_map(self, index: int, t: float, points: np.ndarray) -> None:
+        self._time(index, t)
+        self.rec.log("world/map", rr.Points3D(points, radii=0.01, colors=[(180, 180, 180)]))
+
+    def log_loop(self, index: int, t: float, edges: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        """Accepted loop-closure edges between keyframe positions."""
+        self._time(index, t)
+        self.rec.log("world/loops", rr.LineStrips3D([np.stack(e) for e in edges], colors=[(200, 60, 220)]))
+
+    def log_final_trajectory(self, traj: Trajectory) -> None:
+        """The optimised trajectory after the back end, static so it shows at every time."""
+        self.rec.log("world/optimised", rr.LineStrips3D([traj.positions], colors=[(60, 120, 230)]), static=True)
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
+        os.replace(self._tmp, self.path)
+
+    def __enter__(self) -> "RunLogger":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
