@@ -1,41 +1,49 @@
 """The `slam` command line: one entry point, subcommands registered from each room.
 
-Each subcommand module exposes `HELP` (one line), `configure(parser)` and `run(args) -> int`; modules are imported
-only when needed so `slam --help` stays fast and a broken optional room does not take the others down.
+Each subcommand module exposes `HELP` (one line), `configure(parser)` and `run(args) -> int`. Only the chosen
+subcommand's module is imported, so `slam --help` stays fast and one room's heavy imports (torch) or breakage does
+not take the other commands down.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from datasets.errors import InputError
 
-# name -> module implementing it
-COMMANDS: dict[str, str] = {
-    "info": "datasets.info_command",
-    "sim": "datasets.sim.command",
+# name -> (module implementing it, one-line help shown by `slam --help`)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
+    "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag"),
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _chosen(argv: list[str]) -> str | None:
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="slam",
         description="CLEAR-IR SLAM: localise in the dark with the RealSense D455 active-IR stream.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name, module_name in COMMANDS.items():
-        module = importlib.import_module(module_name)
-        p = sub.add_parser(name, help=module.HELP, description=module.HELP,
+    chosen = _chosen(argv)
+    for name, (module_name, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text,
                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-        module.configure(p)
-        p.set_defaults(_module=module)
+        if name == chosen:
+            module = importlib.import_module(module_name)
+            module.configure(p)
+            p.set_defaults(_module=module)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(args._module.run(args) or 0)
     except InputError as e:
@@ -44,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"slam {args.command}: interrupted; outputs written so far are kept", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `slam info BAG | head`
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

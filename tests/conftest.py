@@ -1,0 +1,122 @@
+"""Shared pytest fixtures. bag_*: small RealSense rigs, frames and hand-built bags for the bag I/O tests."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pytest
+
+from datasets.camera import Camera, Rig
+from datasets.frame import Frame
+
+
+def _rotation(rx: float, ry: float, rz: float) -> np.ndarray:
+    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+@pytest.fixture
+def bag_rig() -> Rig:
+    """A small D455-like rig (64×48) whose colour extrinsics have a real rotation, so conventions are tested."""
+    ir1 = Camera(64, 48, 38.7, 38.9, 32.3, 23.7)
+    color = Camera(64, 48, 40.1, 40.2, 31.5, 24.5, "plumb_bob", (0.1, -0.05, 0.001, 0.002, 0.01))
+    T_ir1_color = np.eye(4)
+    T_ir1_color[:3, :3] = _rotation(0.01, -0.02, 0.03)
+    T_ir1_color[:3, 3] = (0.059, 0.001, -0.002)
+    T_ir1_ir2 = np.eye(4)
+    T_ir1_ir2[:3, 3] = (0.095, 0.0, 0.0)
+    return Rig(ir1=ir1, color=color, ir2=ir1, T_ir1_color=T_ir1_color, T_ir1_ir2=T_ir1_ir2)
+
+
+@pytest.fixture
+def bag_make_frames() -> Callable[..., list[Frame]]:
+    """make(rig, n, seed=0, t0=10.0, fps=30.0, emitter=alternating): random frames, every image distinct."""
+    def make(rig: Rig, n: int, seed: int = 0, t0: float = 10.0, fps: float = 30.0,
+             emitter: Callable[[int], bool | None] = lambda i: i % 2 == 0) -> list[Frame]:
+        rng = np.random.default_rng(seed)
+        h, w = rig.ir1.height, rig.ir1.width
+        frames = []
+        for i in range(n):
+            frames.append(Frame(
+                t=t0 + i / fps,
+                ir=rng.integers(0, 256, (h, w), dtype=np.uint8),
+                depth=rng.integers(0, 6000, (h, w), dtype=np.uint16),
+                color=rng.integers(0, 256, (rig.color.height, rig.color.width, 3), dtype=np.uint8),
+                emitter_on=emitter(i),
+                index=i,
+                ir2=rng.integers(0, 256, (h, w), dtype=np.uint8),
+            ))
+        return frames
+    return make
+
+
+@pytest.fixture
+def bag_write_raw() -> Callable[..., Path]:
+    """write(path, messages, fmt="ros1", storage="mcap"): a bag from (topic, msgtype, bag_time_ns, bytes-or-message)
+    tuples, for recordings our BagWriter would never produce (foreign layouts, odd encodings, broken streams)."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin, Writer as Writer2
+
+    from datasets.realsense_msgs import typestore_for
+
+    def write(path: Path, messages, fmt: str = "ros1", storage: str = "mcap") -> Path:
+        store = typestore_for(fmt)
+        plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}[storage]
+        writer = Writer1(path) if fmt == "ros1" else Writer2(path, version=9, storage_plugin=plugin)
+        serialize = store.serialize_ros1 if fmt == "ros1" else store.serialize_cdr
+        conns = {}
+        with writer:
+            for topic, msgtype, t, payload in messages:
+                if topic not in conns:
+                    conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+                raw = payload if isinstance(payload, (bytes, bytearray)) else bytes(serialize(payload, msgtype))
+                writer.write(conns[topic], int(t), bytes(raw))
+        return path
+    return write
+
+
+class BagMessages:
+    """Message builders for hand-made bags (rosbags message objects, so any step/encoding/endianness goes)."""
+
+    def __init__(self, fmt: str):
+        from datasets.realsense_msgs import typestore_for
+
+        self.fmt = fmt
+        self.types = typestore_for(fmt).types
+
+    def header(self, stamp_ns: int, frame_id: str = ""):
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        time = self.types["builtin_interfaces/msg/Time"](sec, nsec)
+        Header = self.types["std_msgs/msg/Header"]
+        return Header(0, time, frame_id) if self.fmt == "ros1" else Header(time, frame_id)
+
+    def image(self, pixels: np.ndarray, stamp_ns: int, encoding: str, frame_id: str = "", pad: int = 0,
+              bigendian: bool = False):
+        """An Image holding `pixels` as given (bytes per pixel from the array), rows padded by `pad` bytes."""
+        a = np.ascontiguousarray(pixels)
+        if a.dtype.itemsize == 2:
+            a = a.astype(">u2" if bigendian else "<u2")
+        h, w = a.shape[:2]
+        rows = a.reshape(h, -1).view(np.uint8)
+        padded = np.zeros((h, rows.shape[1] + pad), np.uint8)
+        padded[:, :rows.shape[1]] = rows
+        return self.types["sensor_msgs/msg/Image"](self.header(stamp_ns, frame_id), h, w, encoding, int(bigendian),
+                                                   padded.shape[1], padded.reshape(-1))
+
+    def camera_info(self, camera: Camera, stamp_ns: int = 0, frame_id: str = ""):
+        K = np.array([camera.fx, 0, camera.cx, 0, camera.fy, camera.cy, 0, 0, 1], float)
+        P = np.array([camera.fx, 0, camera.cx, 0, 0, camera.fy, camera.cy, 0, 0, 0, 1, 0], float)
+        roi = self.types["sensor_msgs/msg/RegionOfInterest"](0, 0, 0, 0, False)
+        return self.types["sensor_msgs/msg/CameraInfo"](self.header(stamp_ns, frame_id), camera.height, camera.width,
+                                                        "plumb_bob", np.zeros(5), K, np.eye(3).reshape(9), P, 0, 0,
+                                                        roi)
+
+
+@pytest.fixture
+def bag_msgs() -> Callable[[str], BagMessages]:
+    """bag_msgs(fmt) -> BagMessages for "ros1" or "ros2"."""
+    return BagMessages
