@@ -1,1 +1,15 @@
-"""Keypoint extractors (SuperPoint-style network, ORB) and descriptor matching."""
+"""Keypoint extractors (SuperPoint-style network, ORB, optional XFeat) and descriptor matching.
+
+- `make_extractor(name, weights=None, **options)` → an Extractor: `.extract(grey_uint8) -> Features` and
+  `.extract_batch(images) -> list[Features]`; names in `EXTRACTORS` ("superpoint", "orb", "xfeat").
+- `Features`: keypoints N×2 float32 (x right, y down), scores N, descriptors N×D (unit-norm float32, or N×32 uint8
+  bits for ORB), `binary`, `image_size` (w, h).
+- frontend.matching: mutual NN + Lowe ratio (L2 or Hamming), guided matching within a radius, and FrontendMatcher
+  for the tracker's Matcher protocol.
+- frontend.train and `slam train-features` (frontend.train_command): SuperPoint-style training — synthetic shapes,
+  homographic adaptation of frames, joint detector + descriptor training.
+"""
+from frontend.features import Features
+from frontend.registry import EXTRACTORS, make_extractor
+
+__all__ = ["EXTRACTORS", "Features", "make_extractor"]

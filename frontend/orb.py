@@ -1,0 +1,73 @@
+"""OpenCV ORB (Rublee et al. 2011), the classical baseline of ORB-SLAM: FAST corners, Harris scores, 256-bit rBRIEF."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from datasets.errors import InputError
+from frontend.base import Extractor, ExtractorOptions
+from frontend.features import Features
+
+
+@dataclass(frozen=True)
+class OrbOptions(ExtractorOptions):
+    """Scores are OpenCV's Harris responses (≈1e-5…1e-3), so the default threshold keeps every FAST corner.
+
+    ORB cannot describe a keypoint closer than its 31-pixel patch allows to the edge; `border` only widens that margin.
+    """
+
+    detection_threshold: float = 0.0
+    nms_radius: int = 3
+    fast_threshold: int = 20
+    n_levels: int = 8
+    scale_factor: float = 1.2
+
+
+class OrbExtractor(Extractor):
+    name = "orb"
+    binary = True
+    descriptor_dim = 32
+    Options = OrbOptions
+
+    def __init__(self, weights: None = None, **options: Any) -> None:
+        super().__init__(**options)
+        if weights is not None:
+            raise InputError("orb: takes no weights")
+        o = self.options
+        # Ask for more than top_k: radius suppression and the threshold below thin them out.
+        self._orb = cv2.ORB_create(nfeatures=max(4 * o.top_k, 500) if o.top_k else 100000,
+                                   scaleFactor=o.scale_factor, nlevels=o.n_levels, fastThreshold=o.fast_threshold,
+                                   scoreType=cv2.ORB_HARRIS_SCORE)
+
+    def _extract_checked(self, images: list[np.ndarray]) -> list[Features]:
+        return [self._extract_one(im) for im in images]
+
+    def _extract_one(self, image: np.ndarray) -> Features:
+        h, w = image.shape
+        keypoints, descriptors = self._orb.detectAndCompute(image, None)
+        if descriptors is None or not keypoints:
+            return Features.empty(32, True, (w, h))
+        xy = np.array([k.pt for k in keypoints], np.float32)
+        scores = np.array([k.response for k in keypoints], np.float32)
+        keep = self._border_mask(xy, (w, h)) & (scores > self.options.detection_threshold)
+        keep &= self._radius_maxima(xy, scores, (w, h))
+        order = np.argsort(-scores[keep], kind="stable")
+        if self.options.top_k:
+            order = order[: self.options.top_k]
+        return Features(xy[keep][order], scores[keep][order], descriptors[keep][order], True, (w, h))
+
+    def _radius_maxima(self, xy: np.ndarray, scores: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """True for keypoints whose score is the maximum within the NMS window (max-filter on a sparse score map)."""
+        r = self.options.nms_radius
+        if r <= 0:
+            return np.ones(len(xy), bool)
+        w, h = size
+        col = np.clip(np.rint(xy[:, 0]).astype(int), 0, w - 1)
+        row = np.clip(np.rint(xy[:, 1]).astype(int), 0, h - 1)
+        score_map = np.zeros((h, w), np.float32)
+        np.maximum.at(score_map, (row, col), scores)
+        local_max = cv2.dilate(score_map, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
+        return scores >= local_max[row, col]

@@ -1,0 +1,114 @@
+"""`slam train-features`: train the SuperPoint-style network (synthetic shapes, then frames via homographic adaptation).
+
+Stage `shapes` pre-trains the detector (MagicPoint) on rendered shapes. Stage `joint` pseudo-labels a folder of grey
+frames by homographic adaptation with the --init detector, then trains detector and descriptor on warped pairs.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shlex
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from datasets.atomic import atomic_path
+from datasets.errors import InputError
+from frontend.superpoint import SuperPointNet, load_superpoint_state, resolve_device
+from frontend.train import STAGES, LabelledImage, TrainConfig, file_sha256, pseudo_label, train
+
+HELP = "train the SuperPoint-style keypoint network (synthetic shapes, homographic adaptation, descriptors)"
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm", ".bmp", ".tif", ".tiff")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    d = TrainConfig()
+    parser.add_argument("--stage", choices=STAGES, default="shapes",
+                        help="shapes: detector on synthetic shapes; joint: detector + descriptor on --images")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (weights, JSON record, checkpoints)")
+    parser.add_argument("--images", type=Path, help="folder of grey frames for the joint stage (png, jpg, pgm, ...)")
+    parser.add_argument("--init", type=Path, help="starting weights (joint: the shapes-stage detector; required)")
+    parser.add_argument("--steps", type=int, default=d.steps)
+    parser.add_argument("--batch-size", type=int, default=d.batch_size)
+    parser.add_argument("--height", type=int, default=d.height, help="training crop height (multiple of 8)")
+    parser.add_argument("--width", type=int, default=d.width, help="training crop width (multiple of 8)")
+    parser.add_argument("--lr", type=float, default=d.lr)
+    parser.add_argument("--seed", type=int, default=d.seed)
+    parser.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    parser.add_argument("--descriptor-weight", type=float, default=d.descriptor_weight)
+    parser.add_argument("--homographies", type=int, default=100, help="warps per frame in homographic adaptation")
+    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    parser.add_argument("--device", default="cpu", help="torch device for training and homographic adaptation")
+    parser.add_argument("--resume", action="store_true", help="continue from the stage's checkpoint in --out")
+    parser.add_argument("--tiny", action="store_true", help="smoke-test configuration: 3 steps on 64×64 crops")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def read_grey_images(folder: Path) -> tuple[list[str], list[np.ndarray]]:
+    """All images in a folder, sorted by name, as grey uint8."""
+    if not folder.is_dir():
+        raise InputError(f"{folder}: --images folder not found")
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not paths:
+        raise InputError(f"{folder}: no images ({', '.join(IMAGE_SUFFIXES)}) in the --images folder")
+    images = []
+    for p in paths:
+        image = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise InputError(f"{p}: not a readable image")
+        images.append(image)
+    return [p.name for p in paths], images
+
+
+def labelled_frames(args: argparse.Namespace, progress: bool) -> tuple[list[LabelledImage], dict]:
+    """Pseudo-labels for --images, cached in --out/pseudo_labels.npz (reused when frames and detector match)."""
+    if args.images is None or args.init is None:
+        raise InputError("--stage joint needs --images (frames) and --init (the shapes-stage detector)")
+    names, images = read_grey_images(args.images)
+    net = SuperPointNet()
+    net.load_state_dict(load_superpoint_state(args.init))
+    init_sha = file_sha256(args.init)
+    net.to(resolve_device("--device", args.device))
+    pixels = hashlib.sha256()
+    for image in images:
+        pixels.update(np.ascontiguousarray(image).tobytes())
+    key = {"names": names, "frames_sha256": pixels.hexdigest(), "init_sha256": init_sha,
+           "homographies": args.homographies, "seed": args.seed}
+    cache = args.out / "pseudo_labels.npz"
+    if cache.is_file():
+        with np.load(cache) as stored:
+            if json.loads(str(stored["key"])) == key:
+                return [LabelledImage(im, stored[f"keypoints_{i}"]) for i, im in enumerate(images)], key
+    labelled = list(pseudo_label(net, images, num_homographies=args.homographies, seed=args.seed, progress=progress))
+    args.out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(cache) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, key=json.dumps(key), **{f"keypoints_{i}": s.keypoints for i, s in enumerate(labelled)})
+    return labelled, key
+
+
+def run(args: argparse.Namespace) -> int:
+    resolve_device("--device", args.device)
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    overrides = dict(stage=args.stage, seed=args.seed, descriptor_weight=args.descriptor_weight)
+    if args.tiny:
+        config = TrainConfig.tiny(**overrides)
+    else:
+        config = TrainConfig(steps=args.steps, batch_size=args.batch_size, height=args.height, width=args.width,
+                             lr=args.lr, checkpoint_every=max(1, args.checkpoint_every), **overrides)
+    progress = not args.no_progress
+    labelled, extra = None, {}
+    if config.stage == "joint":
+        labelled, key = labelled_frames(args, progress)
+        extra = {"pseudo_labels": {"frames": len(labelled), "homographies": key["homographies"]}}
+    arguments = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if not k.startswith("_")}
+    result = train(config, args.out, labelled=labelled, init=args.init, resume=args.resume,
+                   command=shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]), progress=progress,
+                   device=args.device, extra_metadata={"arguments": arguments, **extra})
+    print(f"weights: {result.weights} (record: {result.metadata.name}, final loss {result.final_loss:.4f})")
+    return 0
