@@ -17,6 +17,7 @@ from datasets.errors import InputError
 COMMANDS: dict[str, tuple[str, str]] = {
     "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
     "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag"),
+    "train-denoiser": ("denoise.train_command", "train a denoiser (clear-ir, unet, zero-dce) on recordings; resumable, torchrun-ready"),
     "train-features": ("frontend.train_command", "train the SuperPoint-style extractor (synthetic shapes, then joint)"),
 }
 

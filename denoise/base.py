@@ -1,0 +1,101 @@
+"""The one denoiser interface: a uint8 frame in, a clean greyscale uint8 frame out, whatever the method.
+
+IR methods take the H×W uint8 IR1 image; the RGB methods (clahe, retinex, zero-dce; `input_stream == "color"`) take
+the H×W×3 uint8 RGB colour image, and accept a grey one too. Every method returns H×W uint8 at the input's size.
+Learned models need sizes that are multiples of 8 (three 2×2 poolings): `TorchDenoiser` pads the input by
+reflection up to the next multiple of 8 and crops the output back, so any resolution works.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from datasets.errors import InputError
+from datasets.frame import Frame
+
+MULTIPLE = 8
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """H×W or H×W×3 RGB uint8 → H×W uint8 (ITU-R BT.601 luma, as OpenCV computes it)."""
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
+def pad_to_multiple(x: torch.Tensor, multiple: int = MULTIPLE) -> tuple[torch.Tensor, tuple[int, int]]:
+    """Pad (B,C,H,W) at the bottom and right up to multiples of `multiple`, by reflection (replication where the
+    image is too small to reflect along that axis); returns the padded tensor and the original (H, W) to crop back to."""
+    h, w = x.shape[-2:]
+    pad_h, pad_w = -h % multiple, -w % multiple
+    if pad_w:
+        x = F.pad(x, (0, pad_w, 0, 0), mode="reflect" if pad_w < w else "replicate")
+    if pad_h:
+        x = F.pad(x, (0, 0, 0, pad_h), mode="reflect" if pad_h < h else "replicate")
+    return x, (h, w)
+
+
+class Denoiser(ABC):
+    """A preprocessing method for the frontend; `name` is what the command line calls it."""
+
+    name: ClassVar[str]
+    input_stream: ClassVar[str] = "ir"  # which Frame image it consumes: "ir" or "color"
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        image = np.asarray(image)
+        if image.dtype != np.uint8 or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
+            raise InputError(f"{self.name}: expected an H×W or H×W×3 uint8 image, got {image.dtype} {image.shape}")
+        if min(image.shape[:2]) < 1:
+            raise InputError(f"{self.name}: empty image {image.shape}")
+        out = self._denoise(image)
+        assert out.shape == image.shape[:2] and out.dtype == np.uint8
+        return out
+
+    def denoise_frame(self, frame: Frame) -> np.ndarray:
+        """Denoise the stream of `frame` this method consumes."""
+        image = frame.color if self.input_stream == "color" else frame.ir
+        if image is None:
+            raise InputError(f"{self.name}: frame {frame.index} has no {self.input_stream} image")
+        return self(image)
+
+    @abstractmethod
+    def _denoise(self, image: np.ndarray) -> np.ndarray:
+        """uint8 H×W (or H×W×3 RGB) → uint8 H×W grey."""
+
+
+class Identity(Denoiser):
+    """`raw`: the IR frame as it is (the paper's raw-IR baseline)."""
+
+    name = "raw"
+
+    def _denoise(self, image: np.ndarray) -> np.ndarray:
+        return to_grey(image)
+
+
+class TorchDenoiser(Denoiser):
+    """Runs an image-to-image network (B,C,H,W) in [0, 1] → (B,1,H,W) in [0, 1] on one frame."""
+
+    def __init__(self, name: str, model: nn.Module, device: str = "cpu", input_stream: str = "ir"):
+        self.name = name
+        self.input_stream = input_stream
+        self.in_channels = 3 if input_stream == "color" else 1
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+
+    def _to_tensor(self, image: np.ndarray) -> torch.Tensor:
+        if self.in_channels == 1:
+            image = to_grey(image)[..., None]
+        elif image.ndim == 2:
+            image = np.repeat(image[..., None], 3, axis=2)
+        x = torch.from_numpy(np.ascontiguousarray(image)).to(self.device)
+        return x.permute(2, 0, 1)[None].float().div_(255.0)
+
+    @torch.inference_mode()
+    def _denoise(self, image: np.ndarray) -> np.ndarray:
+        x, (h, w) = pad_to_multiple(self._to_tensor(image))
+        y = self.model(x)[0, 0, :h, :w]
+        return y.clamp(0, 1).mul(255.0).round().to(torch.uint8).cpu().numpy()

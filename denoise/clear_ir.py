@@ -1,0 +1,46 @@
+"""CLEAR-IR: the paper's dual-branch denoiser (after DeepMAO's context + overcomplete streams).
+
+Context stream: the U-Net of denoise.blocks (encoder 32-64-128, 2×2 max pooling, dropout 0.2 in the deeper encoder
+levels and the bottleneck, transposed-convolution decoder with skip concatenation). Detail stream: the first encoder
+block's 32 feature maps through a cheap full-resolution cascade (1×1 squeeze to 8 channels, three 3×3 convolutions,
+1×1 expansion; no pooling, stride or resampling), so fine structure such as edges between dots never passes through
+the bottleneck. Fusion is additive, F = F_unet + F_detail, followed by the shared refinement head (sigmoid output).
+
+Cost at 640×480, one grey channel (`python -m bench.denoise_latency`, MACs by denoise.macs' forward hooks):
+1,931,937 parameters, 45.14 GMACs (45,136,281,600) per frame: the U-Net's 1,929,633 / 44.45 G plus the detail
+stream's 2,304 / 0.69 G (+1.5 % MACs). The detail stream is kept this narrow because full-resolution layers are
+memory-bound on a CPU: time grows more than MACs do. Measured side by side with the U-Net (`python -m
+bench.denoise_latency --rounds 20`, 1 thread, on a shared 2-core machine at load ~3): CPU time 1174 vs 1118 ms,
+ratio 1.05 (1.045 per round); wall time ratio 1.06 per round. The budget is 1.1.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from denoise.blocks import DetailStream
+from denoise.unet import UNet, UNetConfig
+
+
+@dataclass(frozen=True)
+class ClearIRConfig(UNetConfig):
+    detail_width: int = 8
+    detail_depth: int = 3
+
+
+class ClearIR(UNet):
+    """The U-Net (context stream and head) with the detail stream added before the head.
+    Emitter-dotted IR (B,1,H,W) in [0, 1] → clean intensity (B,1,H,W) in [0, 1]; H, W multiples of 8."""
+
+    def __init__(self, config: ClearIRConfig = ClearIRConfig()):
+        super().__init__(config)
+        self.detail = DetailStream(config.widths[0], config.detail_width, config.detail_depth)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        f_unet, first_features = self.context(x)
+        detail = self.detail(first_features)
+        # Without autograd the sum may overwrite the U-Net features: a fresh full-resolution 32-channel tensor
+        # (39 MB at 640×480) costs more time on a CPU than the whole addition.
+        fused = f_unet.add_(detail) if not torch.is_grad_enabled() else f_unet + detail
+        return self.head(fused)

@@ -1,0 +1,36 @@
+"""`make_denoiser(name)`: every preprocessing method by the name the command line uses."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from datasets.errors import InputError
+from denoise.base import Denoiser, Identity, TorchDenoiser
+from denoise.classical import Clahe, IRClassical, Retinex
+from denoise.weights import MODELS, default_weights_path, load_weights
+from denoise.zero_dce import ZeroDCEGrey
+
+DENOISERS = ("clear-ir", "unet", "clahe", "retinex", "ir-classical", "zero-dce", "raw")
+_CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "raw": Identity}
+
+
+def make_denoiser(name: str, weights: str | Path | None = None, device: str = "cpu") -> Denoiser:
+    """The denoiser called `name`. Learned ones load `weights` (default: the shipped file in denoise/weights/);
+    a missing or corrupt file raises InputError naming it."""
+    if name in _CLASSICAL:
+        if weights is not None:
+            raise InputError(f"--weights: {name} is not a learned method and takes no weights")
+        return _CLASSICAL[name]()
+    if name not in MODELS:
+        raise InputError(f"unknown denoiser {name!r}; choose from {', '.join(DENOISERS)}")
+    try:
+        torch.device(device)
+    except RuntimeError:
+        raise InputError(f"--device {device}: not a torch device (cpu, cuda, cuda:1, ...)") from None
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise InputError(f"--device {device}: CUDA is not available on this machine")
+    model = load_weights(weights if weights is not None else default_weights_path(name), name)
+    if name == "zero-dce":
+        return TorchDenoiser(name, ZeroDCEGrey(model), device, input_stream="color")
+    return TorchDenoiser(name, model, device)

@@ -1,0 +1,287 @@
+"""Training of the learned denoisers, on one process or many under torchrun.
+
+clear-ir and unet learn from pairs (dotted IR1 → colour warped into IR1) with DenoiseLoss; zero-dce learns from the
+colour frames alone with its zero-reference losses. Adam with a per-step cosine decay, early stopping on the
+validation loss, a checkpoint after every epoch (model, optimiser, scheduler, epoch, early-stopping state, every
+rank's RNG state) that `resume` continues from exactly, a CSV log and a loss-curve PNG. The best weights go to
+OUT/MODEL.pt with OUT/MODEL.json beside them (command, seed, sha256, split, configuration).
+
+Scale-out: under `torchrun --nproc_per_node N` (WORLD_SIZE > 1) the model is wrapped in DistributedDataParallel
+(gloo on CPU, nccl on GPU) and a DistributedSampler splits the crops; losses are averaged over ranks, so every rank
+takes the same early-stopping decision. Reproducible: crops come from RNGs seeded by (seed, epoch, index), the
+sampler by (seed, epoch), dropout by seed + rank; the same seed gives bit-identical weights on CPU.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch import nn
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import DataLoader, DistributedSampler
+from tqdm import tqdm
+
+from datasets.atomic import atomic_path, atomic_write_text
+from datasets.errors import InputError
+from denoise.augment import AugmentConfig
+from denoise.loss import DenoiseLoss, DenoiseLossConfig
+from denoise.loss_curve import write_loss_curve
+from denoise.train_data import CropDataset, Sequence, load_sources
+from denoise.weights import MODELS, build_model, read_torch_file, save_weights
+from denoise.zero_dce import ZeroReferenceLoss
+
+PAIRED_MODELS = ("clear-ir", "unet")
+CHECKPOINT = "checkpoint.pt"
+LOG = "log.csv"
+CURVE = "loss_curve.png"
+MIN_IMPROVEMENT = 1e-5  # relative drop of the validation loss that counts as progress
+
+
+@dataclass
+class TrainConfig:
+    model: str = "clear-ir"
+    out_dir: str = "runs/denoise"
+    epochs: int = 50
+    batch_size: int = 4
+    crop: int = 128
+    crops_per_frame: int = 4
+    every: int = 1  # use every n-th usable frame of each recording
+    lr: float = 1e-3
+    min_lr: float = 1e-5
+    patience: int = 8  # epochs without validation improvement before stopping
+    seed: int = 0
+    device: str = "cpu"
+    resume: bool = False
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    loss: DenoiseLossConfig = field(default_factory=DenoiseLossConfig)
+
+
+@dataclass
+class TrainResult:
+    weights: Path
+    sha256: str
+    best_epoch: int
+    best_val_loss: float
+    epochs_run: int
+
+
+@dataclass
+class _Distributed:
+    rank: int
+    world: int
+    device: torch.device
+    owns_group: bool = False  # this call started the process group, so it ends it
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def _init_distributed(device: str) -> _Distributed:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise InputError(f"--device {device}: CUDA is not available on this machine")
+    if world == 1:
+        return _Distributed(0, 1, torch.device(device))
+    owns_group = not dist.is_initialized()
+    if owns_group:
+        dist.init_process_group("nccl" if device.startswith("cuda") else "gloo")
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    if device.startswith("cuda"):
+        torch.cuda.set_device(local_rank)
+        return _Distributed(dist.get_rank(), world, torch.device("cuda", local_rank), owns_group)
+    return _Distributed(dist.get_rank(), world, torch.device(device), owns_group)
+
+
+def _average(ctx: _Distributed, total: float, count: int) -> float:
+    """Mean over every rank's samples."""
+    t = torch.tensor([total, float(count)], dtype=torch.float64, device=ctx.device)
+    if ctx.world > 1:
+        dist.all_reduce(t)
+    return float(t[0] / t[1].clamp_min(1.0))
+
+
+class _Objective(nn.Module):
+    """The training loss of a batch for one kind of model."""
+
+    def __init__(self, model_name: str, loss_config: DenoiseLossConfig):
+        super().__init__()
+        self.paired = model_name in PAIRED_MODELS
+        self.loss = DenoiseLoss(loss_config) if self.paired else ZeroReferenceLoss()
+
+    def forward(self, model: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        x = batch["input"]
+        if self.paired:
+            return self.loss(model(x), batch["target"], batch["mask"])
+        enhanced, curves = model(x)
+        return self.loss(x, enhanced, curves)
+
+
+def _rng_state(ctx: _Distributed) -> list:
+    """Every rank's torch RNG state (dropout is the only stateful randomness), gathered for the checkpoint."""
+    state = {"cpu": torch.get_rng_state()}
+    if ctx.device.type == "cuda":
+        state["cuda"] = torch.cuda.get_rng_state(ctx.device)
+    if ctx.world == 1:
+        return [state]
+    gathered = [None] * ctx.world
+    dist.all_gather_object(gathered, state)
+    return gathered
+
+
+def _set_rng_state(ctx: _Distributed, states: list) -> None:
+    if len(states) != ctx.world:  # a different number of processes: fall back to fresh per-rank seeds
+        return
+    torch.set_rng_state(states[ctx.rank]["cpu"])
+    if ctx.device.type == "cuda" and "cuda" in states[ctx.rank]:
+        torch.cuda.set_rng_state(states[ctx.rank]["cuda"], ctx.device)
+
+
+def _write_log(out: Path, history: list[dict], model_name: str) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=["epoch", "train_loss", "val_loss", "lr", "best"])
+    writer.writeheader()
+    writer.writerows(history)
+    atomic_write_text(out / LOG, buffer.getvalue())
+    write_loss_curve(out / CURVE, [h["epoch"] for h in history],
+                     {"train": [h["train_loss"] for h in history], "val": [h["val_loss"] for h in history]},
+                     f"{model_name} loss")
+
+
+def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: list[Sequence]) -> None:
+    if config.model not in MODELS:
+        raise InputError(f"--model {config.model!r}: choose one of {', '.join(MODELS)}")
+    if not train_sequences or not val_sequences:
+        raise InputError("training needs at least one training and one validation recording")
+    overlap = {s.name for s in train_sequences} & {s.name for s in val_sequences}
+    if overlap:
+        raise InputError(f"recordings in both the training and the validation split: {sorted(overlap)}")
+    if config.crop % 8 or config.crop < 8:
+        raise InputError(f"--crop {config.crop}: must be a positive multiple of 8")
+    for flag, value in (("--epochs", config.epochs), ("--batch-size", config.batch_size),
+                        ("--crops-per-frame", config.crops_per_frame), ("--every", config.every),
+                        ("--patience", config.patience)):
+        if value < 1:
+            raise InputError(f"{flag} {value}: must be at least 1")
+    checkpoint_path = Path(config.out_dir) / CHECKPOINT
+    if checkpoint_path.exists() and not config.resume:
+        raise InputError(f"{checkpoint_path}: a training run is already here; pass --resume or choose another --out")
+    if config.resume and not checkpoint_path.is_file():
+        raise InputError(f"{checkpoint_path}: no checkpoint to resume from")
+
+
+def _batches(ctx: _Distributed, loader: DataLoader, desc: str):
+    for batch in tqdm(loader, desc=desc, disable=not ctx.main, leave=False, dynamic_ncols=True):
+        yield {k: v.to(ctx.device, non_blocking=True) for k, v in batch.items()}
+
+
+def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: list[Sequence],
+          command: str | None = None) -> TrainResult | None:
+    """Train `config.model` on the crops of `train_sequences`, validating on `val_sequences`. Returns the result
+    on the main process (None on the other ranks)."""
+    _check(config, train_sequences, val_sequences)
+    ctx = _init_distributed(config.device)
+    out = Path(config.out_dir)
+    checkpoint_path = out / CHECKPOINT
+    torch.manual_seed(config.seed + ctx.rank)
+    if ctx.device.type == "cuda":
+        torch.backends.cudnn.deterministic = True
+        torch.backends.cudnn.benchmark = False
+    paired = config.model in PAIRED_MODELS
+    train_set = CropDataset([s for q in train_sequences for s in load_sources(q, paired, config.every)],
+                            config.crop, config.seed, config.augment, config.crops_per_frame)
+    val_set = CropDataset([s for q in val_sequences for s in load_sources(q, paired, config.every)],
+                          config.crop, config.seed, None, config.crops_per_frame)
+    sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
+    loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)
+    val_loader = DataLoader(val_set, config.batch_size, sampler=DistributedSampler(val_set, ctx.world, ctx.rank,
+                                                                                   shuffle=False))
+    if len(loader) == 0:
+        raise InputError(f"{len(train_set)} training crops make no batch of {config.batch_size} per process: "
+                         "lower --batch-size or raise --crops-per-frame")
+
+    net = build_model(config.model).to(ctx.device)
+    model = DistributedDataParallel(net) if ctx.world > 1 else net
+    objective = _Objective(config.model, config.loss).to(ctx.device)
+    optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
+    scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=config.epochs * len(loader),
+                                                           eta_min=config.min_lr)
+    state = {"epoch": 0, "best_val": float("inf"), "best_epoch": 0, "bad_epochs": 0, "history": [], "sha256": ""}
+    weights_path = out / f"{config.model}.pt"
+    if config.resume:
+        ckpt = read_torch_file(checkpoint_path, "checkpoint")
+        if not isinstance(ckpt, dict) or ckpt.get("model") != config.model:
+            raise InputError(f"{checkpoint_path}: not a checkpoint of a {config.model} run")
+        net.load_state_dict(ckpt["state_dict"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        scheduler.load_state_dict(ckpt["scheduler"])
+        state = ckpt["state"]
+        _set_rng_state(ctx, ckpt["rng"])
+
+    while state["epoch"] < config.epochs and state["bad_epochs"] < config.patience:
+        epoch = state["epoch"]
+        train_set.set_epoch(epoch)
+        sampler.set_epoch(epoch)
+        model.train()
+        total, count = 0.0, 0
+        for batch in _batches(ctx, loader, f"{config.model} epoch {epoch + 1}/{config.epochs}"):
+            loss = objective(model, batch)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            total += float(loss.detach()) * len(batch["input"])
+            count += len(batch["input"])
+        train_loss = _average(ctx, total, count)
+
+        model.eval()
+        total, count = 0.0, 0
+        with torch.no_grad():
+            for batch in _batches(ctx, val_loader, "validation"):
+                total += float(objective(net, batch)) * len(batch["input"])
+                count += len(batch["input"])
+        val_loss = _average(ctx, total, count)
+
+        improved = val_loss < state["best_val"] * (1 - MIN_IMPROVEMENT)
+        if improved:
+            state.update(best_val=val_loss, best_epoch=epoch + 1, bad_epochs=0)
+            if ctx.main:
+                state["sha256"] = save_weights(weights_path, config.model, net)
+        else:
+            state["bad_epochs"] += 1
+        state["epoch"] = epoch + 1
+        state["history"].append({"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss,
+                                 "lr": optimizer.param_groups[0]["lr"], "best": int(improved)})
+        rng = _rng_state(ctx)
+        if ctx.main:
+            with atomic_path(checkpoint_path) as tmp:
+                torch.save({"model": config.model, "state_dict": net.state_dict(), "optimizer": optimizer.state_dict(),
+                            "scheduler": scheduler.state_dict(), "state": state, "rng": rng}, tmp)
+            _write_log(out, state["history"], config.model)
+            tqdm.write(f"{config.model} epoch {epoch + 1}: train {train_loss:.4f}  val {val_loss:.4f}"
+                       + ("  (best)" if improved else ""), file=sys.stderr)
+
+    result = None
+    if ctx.main:
+        record = {
+            "model": config.model, "weights": weights_path.name, "sha256": state["sha256"], "seed": config.seed,
+            "command": command if command is not None else " ".join(sys.argv), "world_size": ctx.world,
+            "best_epoch": state["best_epoch"], "best_val_loss": state["best_val"], "epochs_run": state["epoch"],
+            "train_sequences": [s.name for s in train_sequences], "val_sequences": [s.name for s in val_sequences],
+            "config": dataclasses.asdict(config), "torch": torch.__version__,
+        }
+        atomic_write_text(out / f"{config.model}.json", json.dumps(record, indent=2) + "\n")
+        result = TrainResult(weights_path, state["sha256"], state["best_epoch"], state["best_val"], state["epoch"])
+    if ctx.world > 1:
+        dist.barrier()
+        if ctx.owns_group:
+            dist.destroy_process_group()
+    return result

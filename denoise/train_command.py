@@ -1,0 +1,156 @@
+"""`slam train-denoiser`: train clear-ir, unet (pairs from emitter-on IR1, depth and colour) or zero-dce (colour
+frames) on recordings; scale out with `torchrun --nproc_per_node N -m slam.cli train-denoiser ...`."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from datasets.errors import InputError
+from denoise.loss import DenoiseLossConfig
+from denoise.perceptual import DEFAULT_EXTRACTOR, FEATURE_EXTRACTORS
+from denoise.train import TrainConfig, train
+from denoise.train_data import Sequence, split_by_sequence
+from denoise.weights import MODELS
+
+HELP = "train a denoiser (clear-ir, unet, zero-dce) on recordings; resumable, torchrun-ready"
+SCENE_META = "meta.json"
+VAL_FRACTION = 0.1
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    d = TrainConfig()
+    parser.add_argument("inputs", nargs="+", metavar="RECORDING",
+                        help="bags or simulator output folders, one sequence each")
+    parser.add_argument("--val", nargs="+", default=None, metavar="RECORDING",
+                        help="validation recordings (default: 10%% of the inputs, whole sequences)")
+    parser.add_argument("--model", choices=list(MODELS), default=d.model)
+    parser.add_argument("--out", default=d.out_dir, help="folder for weights, checkpoint, log and loss curve")
+    parser.add_argument("--epochs", type=int, default=d.epochs)
+    parser.add_argument("--batch-size", type=int, default=d.batch_size)
+    parser.add_argument("--crop", type=int, default=d.crop, help="random crop size (multiple of 8)")
+    parser.add_argument("--crops-per-frame", type=int, default=d.crops_per_frame)
+    parser.add_argument("--every", type=int, default=d.every, help="use every n-th usable frame")
+    parser.add_argument("--lr", type=float, default=d.lr)
+    parser.add_argument("--patience", type=int, default=d.patience, help="early-stopping patience in epochs")
+    parser.add_argument("--seed", type=int, default=d.seed)
+    parser.add_argument("--device", default=d.device, help="cpu, cuda (one GPU per torchrun process)")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
+    parser.add_argument("--perceptual", choices=sorted(FEATURE_EXTRACTORS), default=DEFAULT_EXTRACTOR,
+                        help="feature extractor of the perceptual loss")
+    parser.add_argument("--perceptual-weights", default=None, metavar="FILE",
+                        help="weights of the extractor (a torchvision vgg19 state dict for vgg19)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+
+
+@dataclass
+class TrainingInput:
+    """One recording named on the command line: the path to open, the sequence's name, its simulator metadata."""
+
+    recording: Path
+    name: str
+    meta: dict | None
+
+
+def resolve_input(path: Path) -> TrainingInput:
+    """A bag, a ROS2 folder, or a simulator output folder (meta.json beside seq.bag; named after the folder, since
+    every simulator bag is called seq)."""
+    if not path.exists():
+        raise InputError(f"{path}: recording not found")
+    meta_path = path / SCENE_META if path.is_dir() else path.parent / SCENE_META
+    if not meta_path.is_file():
+        return TrainingInput(path, path.stem if path.is_file() else path.name, None)
+    try:
+        meta = json.loads(meta_path.read_text())
+        if not isinstance(meta, dict):
+            raise ValueError
+    except (ValueError, UnicodeDecodeError):
+        raise InputError(f"{meta_path}: not a JSON object") from None
+    folder = meta_path.parent
+    recording = folder / meta["bag"] if path.is_dir() and isinstance(meta.get("bag"), str) else path
+    return TrainingInput(recording, folder.name, meta)
+
+
+def check_training_scene(item: TrainingInput) -> None:
+    """Refuse recordings of reserved test scenes: datasets.sim.scenes decides on the scene a simulator output's
+    meta.json names. Without that module the scene cannot be cleared, so the recording is refused, not trusted."""
+    scene = (item.meta or {}).get("scene")
+    if scene is None:
+        return
+    try:
+        from datasets.sim.scenes import require_training_scene
+    except ModuleNotFoundError as e:
+        if e.name not in ("datasets.sim", "datasets.sim.scenes"):
+            raise
+        raise InputError(f"{item.recording}: scene {scene!r} cannot be checked against the reserved test scenes "
+                         "(datasets.sim.scenes is missing)") from None
+    require_training_scene(scene)
+
+
+def _sequence(item: TrainingInput) -> Sequence:
+    from datasets.bag_reader import open_recording  # the reader room; imported when there is a bag to read
+
+    recording = open_recording(item.recording)
+
+    def frames():
+        try:
+            yield from recording.frames()
+        finally:
+            recording.close()
+
+    return Sequence(item.name, recording.rig, frames)
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this run, every option spelled out (under torchrun, the torchrun line)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    words = (["torchrun", f"--nproc_per_node={os.environ.get('LOCAL_WORLD_SIZE', world)}", "-m", "slam.cli"]
+             if world > 1 else ["slam"])
+    words += ["train-denoiser", *args.inputs]
+    for key, value in sorted(vars(args).items()):
+        if key in ("inputs", "command") or key.startswith("_") or value is None or value is False:
+            continue
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            words.append(flag)
+        elif isinstance(value, list):
+            words += [flag, *map(str, value)]
+        else:
+            words += [flag, str(value)]
+    return shlex.join(words)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    items = [resolve_input(Path(p)) for p in [*args.inputs, *(args.val or [])]]
+    for item in items:
+        check_training_scene(item)
+    if args.perceptual_weights is not None and not Path(args.perceptual_weights).is_file():
+        raise InputError(f"{args.perceptual_weights}: --perceptual-weights file not found")
+    sequences: dict[str, Sequence] = {}
+    for item in items:
+        if item.name in sequences:
+            raise InputError(f"{item.recording}: another recording is also called {item.name!r}; rename one")
+        sequences[item.name] = _sequence(item)
+    names = list(sequences)
+    if args.val:
+        train_names, val_names = names[: len(args.inputs)], names[len(args.inputs):]
+    else:
+        train_names, val_names = split_by_sequence(names, VAL_FRACTION, args.seed)
+    config = TrainConfig(
+        model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
+        crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
+        device=args.device, resume=args.resume,
+        loss=DenoiseLossConfig(perceptual_extractor=args.perceptual, perceptual_weights=args.perceptual_weights),
+    )
+    result = train(config, [sequences[n] for n in train_names], [sequences[n] for n in val_names], command_line(args))
+    if result is not None:
+        print(f"{result.weights} (sha256 {result.sha256}): best validation loss {result.best_val_loss:.4f} at "
+              f"epoch {result.best_epoch} of {result.epochs_run}")
+    return 0

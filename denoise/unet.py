@@ -1,0 +1,34 @@
+"""The U-Net baseline of the CLEAR-IR paper: CLEAR-IR's context stream alone, with the same refinement head.
+
+Cost at 640×480, one grey channel (`python -m bench.denoise_latency`, MACs by denoise.macs' forward hooks):
+1,929,633 parameters, 44.45 GMACs (44,448,153,600 multiply-accumulates) per frame.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from denoise.blocks import ContextStream, RefinementHead
+
+
+@dataclass(frozen=True)
+class UNetConfig:
+    widths: tuple[int, ...] = (32, 64, 128)
+    dropout: float = 0.2
+    head_hidden: int = 16
+
+
+class UNet(nn.Module):
+    """Emitter-dotted IR (B,1,H,W) in [0, 1] → clean intensity (B,1,H,W) in [0, 1]; H, W multiples of 8."""
+
+    def __init__(self, config: UNetConfig = UNetConfig()):
+        super().__init__()
+        self.config = config
+        self.context = ContextStream(1, config.widths, config.dropout)
+        self.head = RefinementHead(config.widths[0], config.head_hidden)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        features, _ = self.context(x)
+        return self.head(features)

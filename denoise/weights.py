@@ -1,0 +1,88 @@
+"""Weights files of the learned denoisers: which model, its architecture config and its state dict in one torch file,
+so a file alone rebuilds the network it was trained as. Missing, corrupt or mismatched files are user errors."""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from datasets.atomic import atomic_write_bytes
+from datasets.errors import InputError
+from denoise.clear_ir import ClearIR, ClearIRConfig
+from denoise.unet import UNet, UNetConfig
+from denoise.zero_dce import DCENet, DCENetConfig
+
+FORMAT = "clear-ir-slam/denoiser-weights/1"
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+# model name -> (network class, its architecture config class)
+MODELS: dict[str, tuple[type[nn.Module], type]] = {
+    "clear-ir": (ClearIR, ClearIRConfig),
+    "unet": (UNet, UNetConfig),
+    "zero-dce": (DCENet, DCENetConfig),
+}
+
+
+def default_weights_path(name: str) -> Path:
+    """Where shipped weights of model `name` live (inside the package)."""
+    return WEIGHTS_DIR / f"{name}.pt"
+
+
+def build_model(name: str, config: dict | None = None) -> nn.Module:
+    """A freshly initialised network of model `name`, with its default architecture unless `config` overrides it."""
+    net_class, config_class = MODELS[name]
+    fields = {f.name for f in dataclasses.fields(config_class)}
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in (config or {}).items()}
+    if not set(values) <= fields:
+        raise InputError(f"{name}: unknown architecture options {sorted(set(values) - fields)}")
+    return net_class(config_class(**values))
+
+
+def model_config(model: nn.Module) -> dict:
+    return dataclasses.asdict(model.config)
+
+
+def weights_bytes(name: str, model: nn.Module) -> bytes:
+    """The serialised weights file of `model` (deterministic for equal weights: no timestamps inside)."""
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    buffer = io.BytesIO()
+    torch.save({"format": FORMAT, "model": name, "config": model_config(model), "state_dict": state}, buffer)
+    return buffer.getvalue()
+
+
+def save_weights(path: str | Path, name: str, model: nn.Module) -> str:
+    """Write a weights file atomically; returns its sha256."""
+    data = weights_bytes(name, model)
+    atomic_write_bytes(path, data)
+    return hashlib.sha256(data).hexdigest()
+
+
+def read_torch_file(path: str | Path, what: str, hint: str = "") -> object:
+    """torch.load (tensors and plain containers only, on the CPU), or InputError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: {what} not found{hint}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for truncated or foreign files
+        raise InputError(f"{path}: not a readable {what} ({type(e).__name__})") from None
+
+
+def load_weights(path: str | Path, name: str) -> nn.Module:
+    """Rebuild model `name` from a weights file, or raise InputError naming the file."""
+    path = Path(path)
+    blob = read_torch_file(path, f"{name} weights file", f" (train one with `slam train-denoiser --model {name}`)")
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise InputError(f"{path}: not a {name} weights file written by `slam train-denoiser`")
+    if blob.get("model") != name:
+        raise InputError(f"{path}: holds {blob.get('model')} weights, not {name}")
+    model = build_model(name, blob.get("config"))
+    try:
+        model.load_state_dict(blob["state_dict"])
+    except (RuntimeError, KeyError, TypeError) as e:
+        raise InputError(f"{path}: weights do not fit the {name} architecture ({str(e).splitlines()[0]})") from None
+    return model
