@@ -75,3 +75,17 @@ def test_bad_flags_exit_2_with_one_line(tmp_path, capsys, flags, message):
     assert sim(tmp_path / "bad", *flags) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+def test_paired_colour_capture_is_lit_while_ir_stays_dark(rendered, tmp_path):
+    out = tmp_path / "paired"
+    assert sim(out, "--color-light", "well-lit") == 0
+    with open_recording(out / "seq.bag") as rec:
+        paired = list(rec.frames())
+    with open_recording(rendered / "seq.bag") as rec:
+        dark = list(rec.frames())
+    for p, d in zip(paired, dark):
+        assert np.array_equal(p.ir, d.ir)  # the IR pass is the same dark capture
+        # lit colour has real image structure; dark colour is mostly noise around a low mean
+        assert p.color.std() > 2 * d.color.std() or p.color.mean() > 2 * d.color.mean()
+    assert json.loads((out / "meta.json").read_text())["color_light"] == "well-lit"

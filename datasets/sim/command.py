@@ -41,6 +41,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help=f"room to render; reserved test scenes: {', '.join(TEST_SCENES)}")
     p.add_argument("--seq", default="sq1", choices=SEQUENCES, help="fb: toward an object and back; sq1/sq2: one/two square laps")
     p.add_argument("--light", default="ell", choices=list(PRESETS), help="room lighting")
+    p.add_argument("--color-light", default=None, choices=list(PRESETS),
+                   help="paired capture for training: render the colour stream under this lighting instead (the same "
+                        "poses recorded again with the room lights on); default: --light")
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--layout", default=REALSENSE_ROS, choices=[REALSENSE_ROS, LIBREALSENSE], help="bag topic layout")
     p.add_argument("--format", dest="fmt", default="ros1", choices=["ros1", "ros2"], help="ROS1 .bag or ROS2 (mcap)")
@@ -83,6 +86,10 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     bag_path = out / ("seq.bag" if args.fmt == "ros1" else "seq")
     renderer = Renderer(scene, sim_rig, lighting, device_seed=args.seed, ae_smoothing=0.5)
+    paired = None
+    if args.color_light and args.color_light != args.light:
+        paired_light = lighting_preset(args.color_light)
+        paired = Renderer(scene, sim_rig, paired_light, device_seed=args.seed, ae_smoothing=0.5)
 
     preview_at = set(np.linspace(0, len(traj) - 1, PREVIEW_ROWS).round().astype(int).tolist())
     preview_rows, render_s, done = [], [], 0
@@ -95,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
             for i in bar:
                 t0 = time.perf_counter()
                 sim = renderer.render(traj.poses[i], frame_seed=i)
+                if paired is not None:
+                    sim.color = paired.render_color(traj.poses[i], i, paired.lighting)
                 render_s.append(time.perf_counter() - t0)
                 emitter_on = args.emitter == "on" or i % 2 == 0
                 ir = sim.ir if emitter_on else sim.ir_emitter_off
@@ -120,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         with atomic_path(out / "preview.png") as tmp:
             cv2.imwrite(str(tmp), contact_sheet(preview_rows))
     meta = {
-        "scene": args.scene, "seq": args.seq, "light": args.light, "seed": args.seed, "fps": fps,
+        "scene": args.scene, "seq": args.seq, "light": args.light, "color_light": args.color_light or args.light, "seed": args.seed, "fps": fps,
         "frames": done, "layout": args.layout, "format": args.fmt, "bag": bag_path.name,
         "emitter": args.emitter, "laser_power": args.laser_power, "speed": args.speed, "height": args.height,
         "render_s_median": float(np.median(render_s)) if render_s else None, "interrupted": interrupted,

@@ -167,7 +167,7 @@ class Renderer:
             view2 = self._ir_view(rig.ir2, T_ir1 @ rig.T_ir1_ir2, self._rays_ir2, dots, shadow, T_proj)
             ir2 = expose(view2.ambient + view2.projected, exposure, rig.ir_sensor, rng_ir2)
 
-        color, color_exposure = self._color(T_ir1 @ rig.T_ir1_color, rng_color)
+        color, color_exposure = self._color(T_ir1 @ rig.T_ir1_color, rng_color, self.lighting.visible)
         depth_true = np.where(np.isfinite(view.z), view.z, 0).astype(np.float32)
         depth = self._depth(view.z, radiance_on, exposure, rng_depth)
         if self.ae_smoothing < 1.0:
@@ -300,13 +300,23 @@ class Renderer:
                        layers[..., 1] + layers[..., 2], layers[..., 2])
 
     # ------------------------------------------------------------------------------------- other streams
-    def _color(self, T_color: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, Exposure]:
+    def render_color(self, T_world_ir1: np.ndarray, frame_seed: int, lighting: Lighting) -> np.ndarray:
+        """The colour stream alone under other room light, as a paired capture of the same pose with the lights
+        switched on: training targets for IR frames rendered in the dark (the noise matches render()'s stream)."""
+        rng_color = np.random.default_rng(np.random.SeedSequence([self.device_seed, int(frame_seed)]).spawn(6)[2])
+        T_color = np.asarray(T_world_ir1, np.float64) @ self.rig.T_ir1_color
+        color, exposure = self._color(T_color, rng_color, lighting.visible)
+        if self.ae_smoothing < 1.0:
+            self._color_state = exposure
+        return color
+
+    def _color(self, T_color: np.ndarray, rng: np.random.Generator, visible: float) -> tuple[np.ndarray, Exposure]:
         camera, sensor = self.rig.color, self.rig.color_sensor
         hits, dirs = cast_camera(self.scene, camera, T_color, self._rays_color)
         surf = surface(self.scene, T_color[:3, 3], dirs.reshape(3, -1), Hits(hits.t.ravel(), hits.prim.ravel()),
                        1.0 / camera.fx)
         room = room_irradiance(surf.points, surf.normals, self.scene.lights)
-        rgb = (surf.albedo[:3] * (room * np.float32(self.lighting.visible / np.pi))).reshape(3, *hits.t.shape)
+        rgb = (surf.albedo[:3] * (room * np.float32(visible / np.pi))).reshape(3, *hits.t.shape)
         exposure = auto_exposure(_luma(rgb), sensor, self._color_state, self.ae_smoothing)
         return np.ascontiguousarray(np.moveaxis(expose(rgb, exposure, sensor, rng), 0, -1)), exposure
 
