@@ -53,6 +53,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--laser-power", type=float, default=150.0, help="emitter power 0–360 (D455 default 150)")
     p.add_argument("--emitter", default="on", choices=["on", "alternating"],
                    help="'alternating' is the D4xx emitter_on_off mode: even frames lit, odd frames dark")
+    p.add_argument("--no-color", action="store_true", help="leave the colour stream out of the bag (smaller)")
+    p.add_argument("--compression", default="none", choices=["none", "bz2", "lz4"],
+                   help="ROS1 chunk compression (realsense-ros layout only; librealsense players need 'none')")
     p.add_argument("--speed", type=float, default=0.4, help="robot cruise speed (m/s)")
     p.add_argument("--height", type=float, default=0.45, help="camera height above the floor (m)")
 
@@ -66,6 +69,8 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError(f"--height {args.height} m: the ground robot carries the camera 0.3–0.6 m high")
     if not 0.1 <= args.speed <= 1.0:
         raise InputError(f"--speed {args.speed} m/s is outside 0.1–1.0")
+    if args.compression != "none" and (args.layout != REALSENSE_ROS or args.fmt != "ros1"):
+        raise InputError("--compression needs --layout realsense-ros --format ros1 (librealsense reads no compressed chunks)")
     if args.out.exists() and not args.out.is_dir():
         raise InputError(f"--out {args.out} exists and is not a folder")
 
@@ -94,8 +99,10 @@ def run(args: argparse.Namespace) -> int:
     preview_at = set(np.linspace(0, len(traj) - 1, PREVIEW_ROWS).round().astype(int).tolist())
     preview_rows, render_s, done = [], [], 0
     interrupted = False
-    with BagWriter(bag_path, sim_rig.rig(), layout=args.layout, fmt=args.fmt, fps=fps,
-                   laser_power=args.laser_power) as bag, TruthWriter(out / "truth") as truth:
+    streams = ["ir", "depth"] + ([] if args.no_color else ["color"])
+    compression = None if args.compression == "none" else args.compression
+    with BagWriter(bag_path, sim_rig.rig(), layout=args.layout, fmt=args.fmt, fps=fps, streams=streams,
+                   laser_power=args.laser_power, compression=compression) as bag, TruthWriter(out / "truth") as truth:
         bar = tqdm(range(len(traj)), desc=f"sim {args.scene} {args.seq} {args.light}", unit="frame",
                    disable=None, file=sys.stderr)
         try:
