@@ -15,6 +15,7 @@ from datasets.errors import InputError
 
 # name -> (module implementing it, one-line help shown by `slam --help`)
 COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("slam.run_command", "run SLAM on a RealSense bag: preprocess (--frontend), extract, track, map, close loops"),
     "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
     "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag"),
     "train-denoiser": ("denoise.train_command", "train a denoiser (clear-ir, unet, zero-dce) on recordings; resumable, torchrun-ready"),

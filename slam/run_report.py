@@ -1,0 +1,91 @@
+"""The report of one `slam run`: what happened (initialisation or DNI, tracking, loops, latency) and, with ground
+truth, how accurate it was. Written as JSON (for tables and scripts) and Markdown (for people)."""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from datasets.atomic import atomic_write_text
+
+
+@dataclass
+class Accuracy:
+    """ATE after alignment ('sim3' for monocular, 'se3' for RGB-D) and RPE over consecutive frames, metres."""
+
+    alignment: str
+    ate_rmse: float
+    ate_mean: float
+    ate_std: float
+    rpe_rmse: float
+    scale: float
+    n_poses: int
+    path_length: float
+
+
+@dataclass
+class RunReport:
+    bag: str
+    frontend: str
+    features: str
+    mode: str
+    frames: int
+    tracked: int
+    keyframes: int
+    map_points: int
+    initialised_at_frame: int | None  # None: did not initialise (DNI)
+    lost: int
+    relocalisations: int
+    loops_accepted: int
+    loops_rejected: int
+    loop_closure: str  # "on", or why it is off
+    interrupted: bool
+    latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
+    accuracy: Accuracy | None = None
+
+    @property
+    def dni(self) -> bool:
+        return self.initialised_at_frame is None
+
+    @property
+    def tracked_share(self) -> float:
+        return self.tracked / self.frames if self.frames else 0.0
+
+    def headline(self) -> str:
+        """One line for the terminal."""
+        if self.dni:
+            return f"{self.frontend}: DNI (did not initialise in {self.frames} frames)"
+        text = f"{self.frontend}: initialised at frame {self.initialised_at_frame}, tracked {self.tracked_share:.0%}"
+        if self.accuracy is not None:
+            a = self.accuracy
+            text += f", ATE RMSE {a.ate_rmse:.3f} m ({a.alignment}, {a.ate_rmse / a.path_length:.1%} of path)"
+        return text
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        d["dni"], d["tracked_share"] = self.dni, self.tracked_share
+        return json.dumps(d, indent=2) + "\n"
+
+    def to_markdown(self) -> str:
+        lines = [f"# slam run: {Path(self.bag).name}", "",
+                 f"frontend `{self.frontend}`, features `{self.features}`, mode `{self.mode}`"
+                 + (" (interrupted: partial run)" if self.interrupted else ""), "",
+                 "| | |", "| --- | --- |",
+                 f"| frames | {self.frames} |",
+                 f"| initialisation | {'DNI' if self.dni else f'frame {self.initialised_at_frame}'} |",
+                 f"| tracked | {self.tracked} ({self.tracked_share:.1%}) |",
+                 f"| keyframes / map points | {self.keyframes} / {self.map_points} |",
+                 f"| lost / relocalised | {self.lost} / {self.relocalisations} |",
+                 f"| loop closure | {self.loop_closure}: {self.loops_accepted} accepted, {self.loops_rejected} rejected |"]
+        if self.accuracy is not None and not self.dni:
+            a = self.accuracy
+            lines += [f"| ATE RMSE / mean / std ({a.alignment}) | {a.ate_rmse:.4f} / {a.ate_mean:.4f} / {a.ate_std:.4f} m |",
+                      f"| RPE RMSE (frame to frame) | {a.rpe_rmse:.4f} m |",
+                      f"| path length | {a.path_length:.2f} m ({a.n_poses} poses) |"]
+        lines += ["", "| stage | mean ms | median ms | p95 ms |", "| --- | --- | --- | --- |"]
+        lines += [f"| {k} | {v['mean']:.1f} | {v['median']:.1f} | {v['p95']:.1f} |" for k, v in self.latency_ms.items()]
+        return "\n".join(lines) + "\n"
+
+    def write(self, out_dir: Path) -> None:
+        atomic_write_text(out_dir / "report.json", self.to_json())
+        atomic_write_text(out_dir / "report.md", self.to_markdown())

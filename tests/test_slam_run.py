@@ -1,0 +1,50 @@
+"""`slam run` end to end on the bundled sample and on bad input: outputs, DNI honesty, one-line errors."""
+import json
+from pathlib import Path
+
+import pytest
+
+import slam.cli
+
+SAMPLE = Path(__file__).resolve().parents[1] / "data" / "sample" / "test-office_sq1_ell" / "seq.bag"
+
+
+def run(*argv):
+    return slam.cli.main(["run", *map(str, argv)])
+
+
+def test_run_writes_trajectory_and_report(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert run(SAMPLE, "--frontend", "ir-classical", "--max-frames", "30", "--out", out, "--rrd", tmp_path / "r.rrd") == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["frames"] == 30 and report["frontend"] == "ir-classical"
+    assert (out / "trajectory.tum").is_file() and (out / "keyframes.tum").is_file() and (out / "report.md").is_file()
+    assert (tmp_path / "r.rrd").stat().st_size > 0
+    headline = capsys.readouterr().out.splitlines()[0]
+    if report["dni"]:
+        assert "DNI" in headline and "RMSE" not in headline and report["accuracy"] is None
+    else:
+        assert report["accuracy"]["ate_rmse"] >= 0 and "ATE RMSE" in headline
+
+
+def test_never_initialising_says_dni_and_prints_no_number(tmp_path, capsys):
+    # two frames cannot initialise a monocular map: the report must say DNI, not an RMSE
+    out = tmp_path / "dni"
+    assert run(SAMPLE, "--frontend", "raw-ir", "--max-frames", "1", "--out", out) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["dni"] and report["accuracy"] is None
+    line = capsys.readouterr().out.splitlines()[0]
+    assert "DNI" in line and "RMSE" not in line
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["/nonexistent.bag"], "no such file"),
+    ([SAMPLE, "--frontend", "rgb"], "colour stream"),
+    ([SAMPLE, "--frontend", "clahe", "--mode", "rgbd"], "IR frontend"),
+    ([SAMPLE, "--resize", "0"], "--resize"),
+    ([SAMPLE, "--frontend", "unet", "--weights", "/nonexistent.pt"], "nonexistent.pt"),
+])
+def test_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, message):
+    assert run(*argv, "--out", tmp_path / "o") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
