@@ -92,7 +92,6 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from denoise.registry import make_denoiser
-    from frontend.matching import FrontendMatcher
     from frontend.registry import make_extractor
     from slam.config import SlamConfig
     from slam.system import Slam
@@ -118,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
             total = min(total, args.max_frames)
         config = SlamConfig(loop_closure=vocabulary is not None,
                             depth_scale=rec.rig.depth_scale)
-        slam = Slam(camera, mode=args.mode, config=config, matcher=FrontendMatcher(), vocabulary=vocabulary)
+        slam = Slam(camera, mode=args.mode, config=config, vocabulary=vocabulary)
         logger = None
         if args.rrd:
             from viz.rerun_log import RunLogger

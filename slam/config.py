@@ -1,0 +1,62 @@
+"""Every threshold of the SLAM system in one typed place (defaults follow ORB-SLAM where it has one)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    # measurement model
+    pixel_sigma: float = 1.0  # keypoint position noise (px); χ² gates scale with it
+
+    # tracking
+    search_radius: float = 15.0  # px around the constant-velocity prediction
+    search_radius_no_motion: float = 40.0  # px when there is no velocity yet (after initialisation/relocalisation)
+    refine_radius: float = 4.0  # px, second search of the local map from the refined pose
+    pnp_reprojection_px: float = 4.0
+    pnp_iterations: int = 100
+    min_tracked: int = 25  # inliers below this: the frame is LOST
+    local_map_keyframes: int = 10  # reference keyframe + its best covisible ones
+    max_view_angle_deg: float = 60.0  # a point is not searched when seen this far off its mean viewing direction
+
+    # keyframe decision
+    keyframe_tracked_ratio: float = 0.8  # new keyframe when tracked points drop below this share of the reference's
+    keyframe_max_gap: int = 10  # or after this many frames
+    keyframe_min_tracked: int = 15
+
+    # monocular initialisation
+    init_min_features: int = 100
+    init_min_matches: int = 80
+    init_search_radius: float = 80.0
+    init_homography_ratio: float = 0.45  # R_H = S_H / (S_H + S_F) above this selects the homography
+    init_min_parallax_deg: float = 1.0
+    init_min_points: int = 60
+    init_median_depth: float = 1.0  # the monocular map's unit: median depth of the first keyframe
+
+    # RGB-D (depth aligned to IR1)
+    depth_scale: float = 0.001  # metres per depth unit
+    min_depth: float = 0.1
+    max_depth: float = 8.0
+    init_min_depth_points: int = 100
+    stereo_baseline: float = 0.095  # m, virtual stereo baseline of the depth factors (the D455's)
+
+    # local mapping
+    triangulation_neighbours: int = 6
+    min_parallax_deg: float = 1.0
+    cull_found_ratio: float = 0.25
+    ba_window: int = 7
+    ba_max_fixed: int = 10
+    ba_iterations: int = 5
+    fuse_radius: float = 3.0
+
+    # loop closure and relocalisation
+    loop_closure: bool = True
+    loop_min_keyframe_gap: int = 20  # candidates must be at least this many keyframes older
+    loop_consistency: int = 3  # consecutive keyframes whose candidates agree
+    loop_min_matches: int = 30
+    loop_min_inliers: int = 30
+    loop_ransac_iterations: int = 200
+    reloc_candidates: int = 5
+    reloc_min_inliers: int = 30
+    global_ba_iterations: int = 10  # on finish() after a loop closure; 0 disables
+

@@ -1,0 +1,117 @@
+"""Rigid and similarity transforms, pinhole projection and triangulation, vectorised over points (numpy).
+
+Poses are 4×4 `T_a_b` (points in b → a); a similarity is the 4×4 `[s·R t; 0 1]` acting as x ↦ s·R·x + t.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4×4 transform (or a stack of them), without a general matrix inverse."""
+    R, t = T[..., :3, :3], T[..., :3, 3]
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(R, -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, t)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def transform(T: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Apply a 4×4 rigid or similarity transform to N×3 points."""
+    return X @ T[:3, :3].T + T[:3, 3]
+
+
+def similarity(R: np.ndarray, t: np.ndarray, s: float) -> np.ndarray:
+    S = np.eye(4)
+    S[:3, :3] = s * R
+    S[:3, 3] = t
+    return S
+
+
+def split_similarity(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(R, t, s) of a 4×4 similarity [s·R t; 0 1]."""
+    s = float(np.cbrt(np.linalg.det(S[:3, :3])))
+    return S[:3, :3] / s, S[:3, 3].copy(), s
+
+
+def invert_similarity(S: np.ndarray) -> np.ndarray:
+    R, t, s = split_similarity(S)
+    return similarity(R.T, -(R.T @ t) / s, 1.0 / s)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """N×3 vectors → N×3×3 cross-product matrices (a single 3-vector gives one 3×3)."""
+    v = np.asarray(v, dtype=np.float64)
+    single = v.ndim == 1
+    v = v.reshape(-1, 3)
+    S = np.zeros((len(v), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return S[0] if single else S
+
+
+def se3_exp(xi: np.ndarray) -> np.ndarray:
+    """Exponential map of a twist (ω, v) ∈ R⁶ to a 4×4 rigid transform."""
+    omega, v = xi[:3], xi[3:]
+    theta = float(np.linalg.norm(omega))
+    W = skew(omega)
+    if theta < 1e-10:
+        R, V = np.eye(3) + W, np.eye(3) + 0.5 * W
+    else:
+        a, b = np.sin(theta) / theta, (1 - np.cos(theta)) / theta**2
+        c = (1 - a) / theta**2
+        R = np.eye(3) + a * W + b * W @ W
+        V = np.eye(3) + b * W + c * W @ W
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, V @ v
+    return T
+
+
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """Angle (radians) of one rotation or a stack of them."""
+    c = (np.trace(R, axis1=-2, axis2=-1) - 1) / 2
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def project(K: np.ndarray, T_cam_world: np.ndarray, X_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """N×3 world points → (N×2 pixels, N depths); pixels are meaningless where depth <= 0."""
+    Xc = transform(T_cam_world, X_world)
+    z = Xc[:, 2]
+    safe = np.where(np.abs(z) > 1e-9, z, 1e-9)
+    uv = np.stack([K[0, 0] * Xc[:, 0] / safe + K[0, 2], K[1, 1] * Xc[:, 1] / safe + K[1, 2]], axis=1)
+    return uv, z
+
+
+def backproject(K: np.ndarray, uv: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """N×2 pixels with N depths (z, metres) → N×3 points in the camera frame."""
+    x = (uv[:, 0] - K[0, 2]) / K[0, 0] * depth
+    y = (uv[:, 1] - K[1, 2]) / K[1, 1] * depth
+    return np.stack([x, y, depth], axis=1)
+
+
+def triangulate(K: np.ndarray, T_world_a: np.ndarray, T_world_b: np.ndarray, uv_a: np.ndarray,
+                uv_b: np.ndarray) -> np.ndarray:
+    """Linear (DLT) triangulation of N correspondences between two views → N×3 world points (cv2.triangulatePoints)."""
+    Pa = K @ invert(T_world_a)[:3]
+    Pb = K @ invert(T_world_b)[:3]
+    Xh = cv2.triangulatePoints(Pa, Pb, uv_a.T.astype(np.float64), uv_b.T.astype(np.float64))
+    w = Xh[3]
+    w = np.where(np.abs(w) > 1e-12, w, 1e-12)
+    return (Xh[:3] / w).T
+
+
+def parallax_cosines(X: np.ndarray, centre_a: np.ndarray, centre_b: np.ndarray) -> np.ndarray:
+    """cos of the angle at each point between the rays to two camera centres (1 = no parallax)."""
+    ra, rb = X - centre_a, X - centre_b
+    return np.sum(ra * rb, axis=1) / np.maximum(np.linalg.norm(ra, axis=1) * np.linalg.norm(rb, axis=1), 1e-12)
+
+
+def fundamental_from_poses(K: np.ndarray, T_world_a: np.ndarray, T_world_b: np.ndarray) -> np.ndarray:
+    """F with x_bᵀ F x_a = 0 for pixels of the same point in views a and b."""
+    T_b_a = invert(T_world_b) @ T_world_a
+    E = skew(T_b_a[:3, 3]) @ T_b_a[:3, :3]
+    Kinv = np.linalg.inv(K)
+    return Kinv.T @ E @ Kinv

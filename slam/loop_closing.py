@@ -1,0 +1,194 @@
+"""Loop closure: place recognition, temporal consistency, geometric verification and robust pose-graph correction.
+
+Follows ORB-SLAM's LoopClosing (Mur-Artal et al. 2015, Sec. VII): candidates score at least as well as the query's
+own covisible keyframes, must be confirmed by consecutive keyframes, then survive geometric verification: PnP RANSAC
+of the query's keypoints against the candidate's points, a projection search of the candidate's neighbourhood and
+motion-only BA, plus (monocular) the scale between the two sides from depth ratios, which makes it a Sim(3); RGB-D
+loops are SE(3). Reprojection-based, because 3-D point clouds of a monocular map are too noisy in depth for an
+accurate 3-D-3-D fit. The relative transform becomes a loop edge; GNC over the keyframe pose graph keeps it or
+rejects it; an accepted loop moves keyframes and points (each point with its reference keyframe) and fuses the
+duplicated points across the loop.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slam.config import SlamConfig
+from slam.geometry import invert, similarity, split_similarity, transform
+from slam.local_mapping import fuse_points_into, visible_mask
+from slam.map import Keyframe, Map
+from slam.matcher import Matcher
+from slam.place_recognition import KeyframeDatabase
+from slam.pose_refinement import pnp_ransac, refine_pose
+from slam.pose_graph import PoseGraphEdge, PoseGraphOptions, optimise_pose_graph, relative
+from slam.results import LoopClosure
+
+
+LOOP_COOLDOWN_KEYFRAMES = 10  # no new detection this soon after a closed loop (ORB-SLAM's rule)
+
+
+@dataclass
+class LoopHypothesis:
+    """A verified loop: S_match_query (4×4 [s·R t]) and the query keypoints matched to the match side's points."""
+
+    S_match_query: np.ndarray
+    query_kp: np.ndarray
+    match_points: np.ndarray
+
+
+class LoopCloser:
+    def __init__(self, map_: Map, K: np.ndarray, config: SlamConfig, matcher: Matcher, database: KeyframeDatabase,
+                 similarity_mode: bool):
+        self.map, self.K, self.config, self.matcher, self.database = map_, K, config, matcher, database
+        self.similarity_mode = similarity_mode
+        self.loops: list[LoopClosure] = []
+        self._groups: list[tuple[set[int], int]] = []
+        self._last_loop_kf = -(10**9)
+        # translation sigmas as a share of the median keyframe spacing: the same in metres and monocular units
+        self.pose_graph_options = PoseGraphOptions(translation_sigma=0.1)
+
+    # ---- detection -------------------------------------------------------------------------------------------
+    def detect(self, kf: Keyframe) -> list[int]:
+        """Candidate keyframes for a loop with kf that consecutive keyframes have agreed on."""
+        c = self.config
+        if kf.id < c.loop_min_keyframe_gap or kf.id - self._last_loop_kf < LOOP_COOLDOWN_KEYFRAMES:
+            self._groups = []
+            return []
+        bow = self.database.vector(kf.id)
+        neighbours, _ = self.map.covisible(kf)
+        min_score = 0.0
+        if len(neighbours):
+            min_score = float(KeyframeDatabase.score(bow, np.stack([self.database.vector(n) for n in neighbours[:10]]))
+                              .min())
+        exclude = np.concatenate([neighbours, np.arange(kf.id - c.loop_min_keyframe_gap + 1, kf.id + 1)])
+        candidates, scores = self.database.query(bow, exclude=exclude, min_score=min_score, top=5)
+        if len(scores):
+            candidates = candidates[scores >= 0.75 * scores[0]]
+        groups, confirmed = [], []
+        for cand in candidates:
+            group = {int(cand)} | {int(x) for x in self.map.covisible(self.map.keyframes[cand])[0][:10]}
+            count = 1 + max((n for g, n in self._groups if g & group), default=0)
+            groups.append((group, count))
+            if count >= c.loop_consistency:
+                confirmed.append(int(cand))
+        self._groups = groups
+        return confirmed
+
+    # ---- verification ----------------------------------------------------------------------------------------
+    def verify(self, kf: Keyframe, cand: Keyframe) -> LoopHypothesis | None:
+        """The query keyframe's pose in the candidate's map, from PnP RANSAC on descriptor matches to the
+        candidate's points and a projection search of the candidate's neighbourhood, refined by motion-only BA;
+        in monocular mode the scale between the two sides from the depth ratios of points both sides have."""
+        c, P = self.config, self.map.points
+        kp_b = np.flatnonzero(cand.point_ids >= 0)
+        pairs = self.matcher.match(kf.features.descriptors, cand.features.descriptors[kp_b])
+        if len(pairs) < c.loop_min_matches:
+            return None
+        uv = kf.features.keypoints.astype(np.float64)
+        X = P.position[cand.point_ids[kp_b[pairs[:, 1]]]]
+        T_w_a, inl = pnp_ransac(self.K, X, uv[pairs[:, 0]], c.pnp_reprojection_px, c.loop_ransac_iterations)
+        if T_w_a is None or inl.sum() < c.loop_min_inliers // 2:
+            return None
+        T_w_a, inl = refine_pose(self.K, T_w_a, X, uv[pairs[:, 0]], c.pixel_sigma)
+        if inl.sum() < c.loop_min_inliers // 2:
+            return None
+        # search the candidate's neighbourhood from the query pose implied by the loop
+        local = self.map.local_points(np.concatenate([[cand.id], self.map.covisible(cand)[0][:10]]))
+        ok, proj = visible_mask(self.K, kf.features.image_size, T_w_a, P.position[local], P.normal[local],
+                                c.max_view_angle_deg)
+        found = self.matcher.match_guided(kf.features.descriptors, kf.features.keypoints, P.descriptor[local[ok]],
+                                          proj[ok], 2 * c.refine_radius)
+        if len(found) < c.loop_min_inliers:
+            return None
+        kp, pid = found[:, 0], local[ok][found[:, 1]]
+        T_w_a, inl = refine_pose(self.K, T_w_a, P.position[pid], uv[kp], c.pixel_sigma)
+        kp, pid = kp[inl], pid[inl]
+        if len(kp) < c.loop_min_inliers:
+            return None
+        scale = 1.0
+        if self.similarity_mode:
+            own = kf.point_ids[kp] >= 0
+            if own.sum() < 10:
+                return None
+            z_query = transform(invert(kf.T_world_cam), P.position[kf.point_ids[kp[own]]])[:, 2]
+            z_match = transform(invert(T_w_a), P.position[pid[own]])[:, 2]
+            good = (z_query > 0) & (z_match > 0)
+            if good.sum() < 10:
+                return None
+            scale = float(np.median(z_match[good] / z_query[good]))
+        S_b_a = invert(cand.T_world_cam) @ T_w_a @ np.diag([scale, scale, scale, 1.0])
+        return LoopHypothesis(S_b_a, kp, pid)
+
+    # ---- correction ------------------------------------------------------------------------------------------
+    def process(self, kf: Keyframe) -> LoopClosure | None:
+        """Detect, verify and close a loop at a new keyframe; returns the record of a verified loop, if any."""
+        for cand in self.detect(kf):
+            hyp = self.verify(kf, self.map.keyframes[cand])
+            if hyp is None:
+                continue
+            loop = self.add_loop(cand, kf.id, hyp.S_match_query, len(hyp.match_points), external=False)
+            if loop.accepted:
+                self._fuse_loop(kf, self.map.keyframes[cand], hyp)
+                self._last_loop_kf = kf.id
+                self._groups = []
+            return loop
+        return None
+
+    def add_loop(self, match_kf: int, query_kf: int, S_match_query: np.ndarray, n_inliers: int,
+                 external: bool) -> LoopClosure:
+        """Add a loop edge, optimise the pose graph robustly and, if GNC keeps the edge, correct the map.
+
+        Accepted loops stay in later optimisations, re-expressed in the corrected map (their scale and offset are
+        consumed by the correction); a rejected loop changes nothing and is not tried again.
+        """
+        loop = LoopClosure(query_kf, match_kf, S_match_query.copy(), n_inliers, False, external)
+        kfs = self.map.keyframes
+        poses = np.stack([k.T_world_cam for k in kfs])
+        odometry = [PoseGraphEdge(k - 1, k, relative(poses[k - 1], poses[k])) for k in range(1, len(kfs))]
+        kept = [lc for lc in self.loops if lc.accepted]
+        edges = [PoseGraphEdge(lc.match_kf, lc.query_kf, relative(poses[lc.match_kf], poses[lc.query_kf]))
+                 for lc in kept]
+        edges.append(PoseGraphEdge(match_kf, query_kf, S_match_query))
+        step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
+        unit = float(np.median(step)) if len(step) and np.median(step) > 0 else 1.0
+        result = optimise_pose_graph(poses, odometry, edges, self.similarity_mode, self.pose_graph_options,
+                                     length_unit=unit)
+        self.loops.append(loop)
+        if result.loop_inliers[-1]:
+            loop.accepted = True
+            for lc, ok in zip(kept, result.loop_inliers[:-1]):
+                lc.accepted = bool(ok)
+            self._apply(result.S_world_node)
+        return loop
+
+    def _apply(self, S_world_kf: np.ndarray) -> None:
+        """Move keyframes to their optimised poses; points ride along with their reference keyframes."""
+        kfs = self.map.keyframes
+        T_old_inv = invert(np.stack([k.T_world_cam for k in kfs]))
+        P = self.map.points
+        alive = np.flatnonzero(P.alive)
+        ref = P.ref_kf[alive]
+        X_ref = np.einsum("nij,nj->ni", T_old_inv[ref, :3, :3], P.position[alive]) + T_old_inv[ref, :3, 3]
+        P.position[alive] = np.einsum("nij,nj->ni", S_world_kf[ref, :3, :3], X_ref) + S_world_kf[ref, :3, 3]
+        normal = np.einsum("nij,nj->ni", S_world_kf[ref, :3, :3] @ T_old_inv[ref, :3, :3], P.normal[alive])
+        P.normal[alive] = normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        for k, S in zip(kfs, S_world_kf):
+            R, t, s = split_similarity(S)
+            k.T_world_cam = similarity(R, t, 1.0)
+            k.local_scale *= s
+        self.map.version += 1
+
+    def _fuse_loop(self, kf: Keyframe, match_kf: Keyframe, hyp: LoopHypothesis) -> None:
+        """Merge the query side's duplicates into the older points across the loop and link the two places."""
+        existing = kf.point_ids[hyp.query_kp]
+        new_obs = (existing < 0) & ~np.isin(hyp.match_points, kf.point_ids)
+        self.map.add_observations(kf, hyp.query_kp[new_obs], hyp.match_points[new_obs])
+        has = existing >= 0
+        self.map.fuse_points(existing[has], hyp.match_points[has])
+        old_side = self.map.local_points(np.concatenate([[match_kf.id], self.map.covisible(match_kf)[0][:10]]))
+        for k in np.concatenate([[kf.id], self.map.covisible(kf)[0][:5]]):
+            fuse_points_into(self.map, self.map.keyframes[k], old_side, self.K, self.matcher,
+                             self.config.fuse_radius, self.config.max_view_angle_deg)
+

@@ -1,0 +1,189 @@
+"""The map: keyframes, map points in flat arrays and a flat observation table, so map queries stay vectorised.
+
+A keyframe keeps its features and, per keypoint, the id of the map point it observes (-1 for none); the observation
+table (keyframe, point, keypoint) is the same information indexed the other way, for covisibility and bundle
+adjustment. Removed points and observations are flagged dead, never compacted, so ids stay stable.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from frontend.features import Features
+
+
+@dataclass
+class Keyframe:
+    """A tracked frame kept in the map. `depth` holds metric depth per keypoint (0: none) in RGB-D mode.
+
+    `local_scale` is the product of the Sim(3) scale corrections applied to this keyframe by loop closure; poses of
+    ordinary frames are stored relative to their reference keyframe and rescaled by it.
+    """
+
+    id: int
+    frame_index: int
+    t: float
+    T_world_cam: np.ndarray
+    features: Features
+    point_ids: np.ndarray
+    depth: np.ndarray | None = None
+    local_scale: float = 1.0
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self.T_world_cam[:3, 3]
+
+
+class MapPoints:
+    """Growing arrays of 3-D points with their descriptors and tracking counters (ORB-SLAM's found/visible)."""
+
+    def __init__(self, dim: int, binary: bool):
+        self.position = np.zeros((0, 3))
+        self.descriptor = np.zeros((0, dim), np.uint8 if binary else np.float32)
+        self.normal = np.zeros((0, 3))
+        self.n_visible = np.zeros(0, np.int64)
+        self.n_found = np.zeros(0, np.int64)
+        self.n_obs = np.zeros(0, np.int64)
+        self.ref_kf = np.zeros(0, np.int64)
+        self.first_kf = np.zeros(0, np.int64)
+        self.alive = np.zeros(0, bool)
+
+    def __len__(self) -> int:
+        return len(self.alive)
+
+    def add(self, position: np.ndarray, descriptor: np.ndarray, normal: np.ndarray, kf_id: int) -> np.ndarray:
+        n = len(position)
+        ids = np.arange(len(self), len(self) + n)
+        self.position = np.concatenate([self.position, position])
+        self.descriptor = np.concatenate([self.descriptor, descriptor.astype(self.descriptor.dtype)])
+        self.normal = np.concatenate([self.normal, normal])
+        self.n_visible = np.concatenate([self.n_visible, np.ones(n, np.int64)])
+        self.n_found = np.concatenate([self.n_found, np.ones(n, np.int64)])
+        self.n_obs = np.concatenate([self.n_obs, np.zeros(n, np.int64)])
+        self.ref_kf = np.concatenate([self.ref_kf, np.full(n, kf_id, np.int64)])
+        self.first_kf = np.concatenate([self.first_kf, np.full(n, kf_id, np.int64)])
+        self.alive = np.concatenate([self.alive, np.ones(n, bool)])
+        return ids
+
+
+class Map:
+    def __init__(self, descriptor_dim: int, binary: bool):
+        self.keyframes: list[Keyframe] = []
+        self.points = MapPoints(descriptor_dim, binary)
+        self.obs_kf = np.zeros(0, np.int64)
+        self.obs_point = np.zeros(0, np.int64)
+        self.obs_kp = np.zeros(0, np.int64)
+        self.obs_alive = np.zeros(0, bool)
+        self.version = 0  # bumped whenever poses or points move, so trackers refresh cached local maps
+
+    # ---- building --------------------------------------------------------------------------------------------
+    def add_keyframe(self, frame_index: int, t: float, T_world_cam: np.ndarray, features: Features,
+                     depth: np.ndarray | None = None) -> Keyframe:
+        kf = Keyframe(len(self.keyframes), frame_index, t, T_world_cam.copy(), features,
+                      np.full(len(features), -1, np.int64), depth)
+        self.keyframes.append(kf)
+        return kf
+
+    def add_observations(self, kf: Keyframe, kp: np.ndarray, point_ids: np.ndarray) -> None:
+        """kf's keypoints `kp` observe `point_ids` (one-to-one, keypoints not yet associated)."""
+        kp, point_ids = np.asarray(kp, np.int64), np.asarray(point_ids, np.int64)
+        if len(kp) == 0:
+            return
+        kf.point_ids[kp] = point_ids
+        self.obs_kf = np.concatenate([self.obs_kf, np.full(len(kp), kf.id, np.int64)])
+        self.obs_point = np.concatenate([self.obs_point, point_ids])
+        self.obs_kp = np.concatenate([self.obs_kp, kp])
+        self.obs_alive = np.concatenate([self.obs_alive, np.ones(len(kp), bool)])
+        np.add.at(self.points.n_obs, point_ids, 1)
+
+    def add_points(self, kf: Keyframe, kp: np.ndarray, position: np.ndarray) -> np.ndarray:
+        """New points seen by `kf` at keypoints `kp`; their descriptors come from those keypoints."""
+        normal = position - kf.centre
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        ids = self.points.add(position, kf.features.descriptors[kp], normal, kf.id)
+        self.add_observations(kf, kp, ids)
+        return ids
+
+    # ---- queries ---------------------------------------------------------------------------------------------
+    def observation_rows(self, point_ids: np.ndarray) -> np.ndarray:
+        """Indices of live observation rows of the given points."""
+        return np.flatnonzero(self.obs_alive & np.isin(self.obs_point, point_ids))
+
+    def keyframe_points(self, kf: Keyframe) -> np.ndarray:
+        """Live map points of a keyframe (unique ids)."""
+        ids = kf.point_ids[kf.point_ids >= 0]
+        return ids[self.points.alive[ids]]
+
+    def covisible(self, kf: Keyframe, min_shared: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Keyframes sharing points with kf and the share counts, most shared first (kf itself excluded)."""
+        rows = self.observation_rows(self.keyframe_points(kf))
+        counts = np.bincount(self.obs_kf[rows], minlength=len(self.keyframes))
+        counts[kf.id] = 0
+        ids = np.flatnonzero(counts >= min_shared)
+        order = np.argsort(-counts[ids], kind="stable")
+        return ids[order], counts[ids][order]
+
+    def local_points(self, kf_ids: np.ndarray) -> np.ndarray:
+        """Unique live points seen by a set of keyframes."""
+        if len(kf_ids) == 0:
+            return np.zeros(0, np.int64)
+        ids = np.concatenate([self.keyframes[k].point_ids for k in kf_ids])
+        ids = np.unique(ids[ids >= 0])
+        return ids[self.points.alive[ids]]
+
+    def alive_points(self) -> np.ndarray:
+        return np.flatnonzero(self.points.alive)
+
+    # ---- removal and fusion ----------------------------------------------------------------------------------
+    def remove_observation_rows(self, rows: np.ndarray) -> None:
+        rows = rows[self.obs_alive[rows]]
+        if len(rows) == 0:
+            return
+        self.obs_alive[rows] = False
+        np.add.at(self.points.n_obs, self.obs_point[rows], -1)
+        kfs = self.obs_kf[rows]
+        for k in np.unique(kfs):
+            self.keyframes[k].point_ids[self.obs_kp[rows[kfs == k]]] = -1
+
+    def remove_points(self, point_ids: np.ndarray) -> None:
+        point_ids = np.asarray(point_ids, np.int64)
+        if len(point_ids) == 0:
+            return
+        self.remove_observation_rows(self.observation_rows(point_ids))
+        self.points.alive[point_ids] = False
+
+    def fuse_points(self, old: np.ndarray, new: np.ndarray) -> None:
+        """Replace points `old[i]` by `new[i]` everywhere (duplicates of the same landmark, e.g. across a loop)."""
+        old, new = np.asarray(old, np.int64), np.asarray(new, np.int64)
+        keep = (old != new) & self.points.alive[old] & self.points.alive[new]
+        old, new = old[keep], new[keep]
+        old, first = np.unique(old, return_index=True)
+        new = new[first]
+        if len(old) == 0:
+            return
+        rows = self.observation_rows(old)
+        target = new[np.searchsorted(old, self.obs_point[rows])]
+        live = np.flatnonzero(self.obs_alive)
+        span = np.int64(len(self.points) + 1)
+        existing = self.obs_kf[live] * span + self.obs_point[live]
+        key = self.obs_kf[rows] * span + target
+        clash = np.isin(key, existing)
+        _, first_of_key = np.unique(key, return_index=True)
+        repeated = np.ones(len(rows), bool)
+        repeated[first_of_key] = False
+        clash |= repeated  # two old copies seen by one keyframe: keep one observation of the survivor
+        # a keyframe seeing both copies keeps the surviving one; the others now observe the survivor
+        self.remove_observation_rows(rows[clash])
+        moved, moved_target = rows[~clash], target[~clash]
+        np.add.at(self.points.n_obs, self.obs_point[moved], -1)
+        np.add.at(self.points.n_obs, moved_target, 1)
+        self.obs_point[moved] = moved_target
+        kfs = self.obs_kf[moved]
+        for k in np.unique(kfs):
+            m = kfs == k
+            self.keyframes[k].point_ids[self.obs_kp[moved[m]]] = moved_target[m]
+        np.add.at(self.points.n_visible, new, self.points.n_visible[old])
+        np.add.at(self.points.n_found, new, self.points.n_found[old])
+        self.points.alive[old] = False
+        self.version += 1

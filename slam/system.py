@@ -1,0 +1,399 @@
+"""The SLAM system: initialisation, tracking, keyframes, local mapping, loop closure, in one synchronous loop.
+
+`Slam.process(t, features, depth)` runs the tracker on one frame and, when it makes a keyframe, local mapping and
+loop closure right away (single thread, bounded work). Ordinary frames are stored relative to their reference
+keyframe, so every pose follows the keyframes when bundle adjustment or a loop closure moves them.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from datasets.camera import Camera
+from datasets.errors import InputError
+from datasets.trajectory import Trajectory
+from frontend.features import Features
+from slam.bundle_adjustment import BundleOptions, bundle_adjust
+from slam.config import SlamConfig
+from slam.depth import depth_at_keypoints
+from slam.geometry import backproject, invert, transform
+from slam.local_mapping import LocalMapper
+from slam.loop_closing import LoopCloser
+from slam.map import Keyframe, Map
+from slam.matcher import Matcher, NearestNeighbourMatcher
+from slam.place_recognition import KeyframeDatabase
+from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
+from slam.tracking import FrameEstimate, Tracker
+from slam.two_view import TwoViewOptions, reconstruct
+from slam.vocabulary import Vocabulary
+
+MODES = ("mono", "rgbd")
+TRACKER_STAGES = ("local_map", "match", "pnp", "refine", "search_local_map", "keyframe_decision")
+
+
+@dataclass
+class _FrameRecord:
+    """A tracked frame's pose relative to its reference keyframe (translation in that keyframe's scale then)."""
+
+    t: float
+    ref_kf: int
+    T_ref_cam: np.ndarray
+    ref_scale: float
+
+
+@dataclass
+class _InitReference:
+    index: int
+    t: float
+    features: Features
+
+
+class Slam:
+    """Visual SLAM over per-frame Features; `mode` 'mono' (up to scale) or 'rgbd' (depth aligned to IR1, metric)."""
+
+    def __init__(self, camera: Camera, mode: str = "mono", config: SlamConfig = SlamConfig(),
+                 matcher: Matcher | None = None, vocabulary: Vocabulary | None = None):
+        if mode not in MODES:
+            raise InputError(f"slam: unknown mode {mode!r}; expected one of {', '.join(MODES)}")
+        self.camera, self.mode, self.config = camera, mode, config
+        self.matcher = matcher if matcher is not None else NearestNeighbourMatcher()
+        self.vocabulary = vocabulary
+        self.K = camera.K
+        self.state = TrackingState.NOT_INITIALISED
+        self.map: Map | None = None
+        self.init_failure = "no frames yet"
+        self._frame_index = 0
+        self._records: list[_FrameRecord] = []
+        self._init_ref: _InitReference | None = None
+        self._last_T: np.ndarray | None = None
+        self._velocity: np.ndarray | None = None
+        self._ref_kf: Keyframe | None = None
+        self._last_kf_index = -1
+        self._latency: dict[str, list[float]] = {}
+        self._n_lost = 0
+        self._n_relocalisations = 0
+        self._initialised_at: float | None = None
+        self._database: KeyframeDatabase | None = None
+        self._loops: LoopCloser | None = None
+
+    # ---- public API ------------------------------------------------------------------------------------------
+    def process(self, t: float, features: Features, depth: np.ndarray | None = None) -> TrackingResult:
+        """Track one frame. In 'rgbd' mode `depth` is H×W uint16 aligned to IR1 (None: no depth this frame)."""
+        self._check_input(features, depth)
+        if self.map is None:
+            self._create_map(features)
+        index = self._frame_index
+        self._frame_index += 1
+        kp_depth = None
+        if self.mode == "rgbd" and depth is not None:
+            c = self.config
+            kp_depth = depth_at_keypoints(depth, features.keypoints, c.depth_scale, c.min_depth, c.max_depth)
+        if self.state is TrackingState.NOT_INITIALISED:
+            result = self._initialise(index, t, features, kp_depth)
+        elif self.state is TrackingState.OK:
+            result = self._track(index, t, features, kp_depth)
+        else:
+            result = self._relocalise(index, t, features, kp_depth)
+        if result.state is TrackingState.LOST:
+            self._n_lost += 1
+        for stage, ms in result.latency_ms.items():
+            self._latency.setdefault(stage, []).append(ms)
+        return result
+
+    def finish(self) -> None:
+        """End of sequence: a bounded global bundle adjustment when a loop closure has bent the map."""
+        if self.map is None or self._loops is None or self.config.global_ba_iterations <= 0:
+            return
+        if not any(lc.accepted for lc in self._loops.loops):
+            return
+        t0 = time.perf_counter()
+        kfs = np.arange(len(self.map.keyframes))
+        rows = self.map.observation_rows(self.map.alive_points())
+        options = BundleOptions(self.config.pixel_sigma, self.config.global_ba_iterations,
+                                self.config.stereo_baseline if self.mode == "rgbd" else None)
+        result = bundle_adjust(self.map, self.K, kfs[1:], kfs[:1], rows, options)
+        self._mapper.remove_outliers(result.outlier_rows)
+        self._latency.setdefault("global_ba", []).append((time.perf_counter() - t0) * 1e3)
+
+    def trajectory(self) -> Trajectory:
+        """Every tracked frame (lost and not-yet-initialised frames omitted), following the current keyframes."""
+        if not self._records:
+            return Trajectory(np.zeros(0), np.zeros((0, 4, 4)))
+        poses = []
+        for r in self._records:
+            kf = self.map.keyframes[r.ref_kf]
+            rel = r.T_ref_cam.copy()
+            rel[:3, 3] *= kf.local_scale / r.ref_scale
+            poses.append(kf.T_world_cam @ rel)
+        return Trajectory(np.array([r.t for r in self._records]), np.stack(poses))
+
+    def keyframe_trajectory(self) -> Trajectory:
+        if self.map is None or not self.map.keyframes:
+            return Trajectory(np.zeros(0), np.zeros((0, 4, 4)))
+        kfs = sorted(self.map.keyframes, key=lambda k: k.t)
+        return Trajectory(np.array([k.t for k in kfs]), np.stack([k.T_world_cam for k in kfs]))
+
+    def map_points(self) -> np.ndarray:
+        """N×3 world positions of the live map points."""
+        if self.map is None:
+            return np.zeros((0, 3))
+        return self.map.points.position[self.map.points.alive].copy()
+
+    @property
+    def loop_closures(self) -> list[LoopClosure]:
+        """Every verified loop (and external constraint) with its keyframe ids and whether GNC kept it."""
+        return list(self._loops.loops) if self._loops is not None else []
+
+    def add_loop_constraint(self, match_kf: int, query_kf: int, T_match_query: np.ndarray) -> LoopClosure:
+        """An external relative-pose constraint between two keyframes (e.g. a recognised marker), checked by the same
+        robust pose-graph optimisation as detected loops: it is applied only if consistent with the rest."""
+        if self._loops is None:
+            raise InputError("slam: loop constraints need a vocabulary and loop_closure enabled")
+        n = len(self.map.keyframes)
+        if not (0 <= match_kf < n and 0 <= query_kf < n) or match_kf == query_kf:
+            raise InputError(f"slam: loop constraint between keyframes {match_kf} and {query_kf}; the map has {n}")
+        loop = self._loops.add_loop(match_kf, query_kf, np.asarray(T_match_query, np.float64), 0, external=True)
+        self._after_map_moved()
+        return loop
+
+    @property
+    def stats(self) -> SlamStats:
+        lat = {k: StageLatency(float(np.mean(v)), float(np.percentile(v, 95)), float(np.max(v)), len(v))
+               for k, v in self._latency.items() if v}
+        loops = self.loop_closures
+        return SlamStats(
+            n_frames=self._frame_index, n_tracked=len(self._records), n_lost=self._n_lost,
+            n_relocalisations=self._n_relocalisations,
+            n_keyframes=len(self.map.keyframes) if self.map else 0,
+            n_map_points=int(self.map.points.alive.sum()) if self.map else 0,
+            n_loops_accepted=sum(lc.accepted for lc in loops), n_loops_rejected=sum(not lc.accepted for lc in loops),
+            initialised_at=self._initialised_at, latency=lat)
+
+    # ---- set-up ----------------------------------------------------------------------------------------------
+    def _check_input(self, features: Features, depth: np.ndarray | None) -> None:
+        size = (self.camera.width, self.camera.height)
+        if tuple(features.image_size) != size:
+            raise InputError(f"slam: features come from a {features.image_size[0]}×{features.image_size[1]} image but "
+                             f"the camera is {size[0]}×{size[1]}")
+        if self.map is not None and (features.binary != (self.map.points.descriptor.dtype == np.uint8)
+                                     or features.dim != self.map.points.descriptor.shape[1]):
+            raise InputError("slam: descriptor type or size changed during the sequence")
+        if depth is not None and self.mode == "rgbd" and depth.shape != (self.camera.height, self.camera.width):
+            raise InputError(f"slam: depth image is {depth.shape[1]}×{depth.shape[0]}, expected IR1's "
+                             f"{size[0]}×{size[1]}")
+
+    def _create_map(self, features: Features) -> None:
+        self.map = Map(features.dim, features.binary)
+        self._tracker = Tracker(self.map, self.K, self.config, self.matcher)
+        self._mapper = LocalMapper(self.map, self.K, self.config, self.matcher, self.mode == "rgbd")
+        if self.vocabulary is not None:
+            if self.vocabulary.binary != features.binary or self.vocabulary.descriptor_dim != features.dim:
+                raise InputError("slam: the vocabulary was built for other descriptors than these features")
+            self._database = KeyframeDatabase(self.vocabulary)
+            if self.config.loop_closure:
+                self._loops = LoopCloser(self.map, self.K, self.config, self.matcher, self._database,
+                                         similarity_mode=self.mode == "mono")
+
+    # ---- initialisation --------------------------------------------------------------------------------------
+    def _not_initialised(self, t: float, n_matches: int, lat: dict[str, float]) -> TrackingResult:
+        return TrackingResult(t, None, TrackingState.NOT_INITIALISED, n_matches, 0, False, latency_ms=lat)
+
+    def _initialise(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None) -> TrackingResult:
+        t0 = time.perf_counter()
+        if self.mode == "rgbd":
+            result = self._initialise_rgbd(index, t, features, kp_depth)
+        else:
+            result = self._initialise_mono(index, t, features)
+        result.latency_ms["init"] = (time.perf_counter() - t0) * 1e3
+        if result.state is TrackingState.OK:
+            self._initialised_at = t
+        return result
+
+    def _initialise_rgbd(self, index: int, t: float, features: Features,
+                         kp_depth: np.ndarray | None) -> TrackingResult:
+        c = self.config
+        valid = np.flatnonzero(kp_depth > 0) if kp_depth is not None else np.zeros(0, np.int64)
+        if len(valid) < c.init_min_depth_points:
+            self.init_failure = f"{len(valid)} keypoints with valid depth, need {c.init_min_depth_points}"
+            return self._not_initialised(t, 0, {})
+        kf = self.map.add_keyframe(index, t, np.eye(4), features, kp_depth)
+        self.map.add_points(kf, valid, backproject(self.K, features.keypoints[valid].astype(np.float64),
+                                                   kp_depth[valid]))
+        self._start_tracking(kf, index)
+        self._add_to_database(kf)
+        self.init_failure = ""
+        return TrackingResult(t, kf.T_world_cam.copy(), TrackingState.OK, len(valid), len(valid), True,
+                              initialised=True)
+
+    def _initialise_mono(self, index: int, t: float, features: Features) -> TrackingResult:
+        c = self.config
+        if len(features) < c.init_min_features:
+            self._init_ref = None
+            self.init_failure = f"{len(features)} keypoints, need {c.init_min_features}"
+            return self._not_initialised(t, 0, {})
+        ref = self._init_ref
+        if ref is None:
+            self._init_ref = _InitReference(index, t, features)
+            return self._not_initialised(t, 0, {})
+        pairs = self.matcher.match_guided(features.descriptors, features.keypoints, ref.features.descriptors,
+                                          ref.features.keypoints.astype(np.float64), c.init_search_radius)
+        if len(pairs) < c.init_min_matches:  # too little overlap left: start over from this frame
+            self._init_ref = _InitReference(index, t, features)
+            self.init_failure = f"{len(pairs)} matches with the reference frame, need {c.init_min_matches}"
+            return self._not_initialised(t, len(pairs), {})
+        x_ref = ref.features.keypoints[pairs[:, 1]]
+        x_cur = features.keypoints[pairs[:, 0]]
+        recon, reason = reconstruct(self.K, x_ref, x_cur, TwoViewOptions(
+            c.pixel_sigma, c.init_homography_ratio, c.init_min_parallax_deg, c.init_min_points))
+        if recon is None:
+            self.init_failure = reason
+            return self._not_initialised(t, len(pairs), {})
+        scale = c.init_median_depth / float(np.median(recon.points[:, 2]))
+        T_0_1 = recon.T_0_1.copy()
+        T_0_1[:3, 3] *= scale
+        kf0 = self.map.add_keyframe(ref.index, ref.t, np.eye(4), ref.features)
+        kf1 = self.map.add_keyframe(index, t, T_0_1, features)
+        sel = pairs[recon.match_index]
+        ids = self.map.add_points(kf1, sel[:, 0], recon.points * scale)
+        self.map.add_observations(kf0, sel[:, 1], ids)
+        rows = self.map.observation_rows(ids)
+        result = bundle_adjust(self.map, self.K, np.array([1]), np.array([0]), rows,
+                               BundleOptions(c.pixel_sigma, 2 * c.ba_iterations))
+        self._mapper.remove_outliers(result.outlier_rows)
+        alive = self.map.alive_points()
+        if len(alive) < c.init_min_points:
+            self.init_failure = f"{len(alive)} points survive bundle adjustment, need {c.init_min_points}"
+            self.map = None
+            self._create_map(features)
+            self._init_ref = _InitReference(index, t, features)
+            return self._not_initialised(t, len(pairs), {})
+        # bundle adjustment may have drifted the scale: restore median depth = init_median_depth in view 0
+        rescale = c.init_median_depth / float(np.median(self.map.points.position[alive, 2]))
+        self.map.points.position[alive] *= rescale
+        kf1.T_world_cam[:3, 3] *= rescale
+        self._records.append(_FrameRecord(kf0.t, kf0.id, np.eye(4), 1.0))
+        self._add_to_database(kf0)
+        self._start_tracking(kf1, index)
+        self._add_to_database(kf1)
+        self._init_ref = None
+        self.init_failure = ""
+        return TrackingResult(t, kf1.T_world_cam.copy(), TrackingState.OK, len(pairs), len(alive), True,
+                              initialised=True)
+
+    def _start_tracking(self, kf: Keyframe, index: int) -> None:
+        self.state = TrackingState.OK
+        self._last_T = kf.T_world_cam.copy()
+        self._velocity = None
+        self._ref_kf = kf
+        self._last_kf_index = index
+        self._records.append(_FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
+
+    # ---- tracking --------------------------------------------------------------------------------------------
+    def _lost(self, t: float, est: FrameEstimate | None, lat: dict[str, float]) -> TrackingResult:
+        self.state = TrackingState.LOST
+        self._velocity = None
+        n_matches, n_inliers = (est.n_matches, est.n_inliers) if est is not None else (0, 0)
+        return TrackingResult(t, None, TrackingState.LOST, n_matches, n_inliers, False, latency_ms=lat)
+
+    def _track(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None) -> TrackingResult:
+        c = self.config
+        if len(features) < c.min_tracked:
+            return self._lost(t, None, {})
+        moving = self._velocity is not None
+        T_pred = self._last_T @ self._velocity if moving else self._last_T
+        est = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
+                                  c.search_radius_no_motion)
+        lat = dict(est.latency_ms)
+        if est.n_inliers < c.min_tracked:
+            return self._lost(t, est, lat)
+        return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
+
+    def _relocalise(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None) -> TrackingResult:
+        t0 = time.perf_counter()
+        if len(features) < self.config.min_tracked:
+            return self._lost(t, None, {"relocalise": (time.perf_counter() - t0) * 1e3})
+        n = self.config.reloc_candidates
+        if self._database is not None:
+            ids, _ = self._database.query(self.vocabulary.bow(features.descriptors), top=n)
+        else:  # no place recognition: the most recent keyframes are the likeliest places
+            ids = np.arange(len(self.map.keyframes) - 1, -1, -1)[:n]
+        found = self._tracker.relocalise(features, [self.map.keyframes[i] for i in ids])
+        lat = {"relocalise": (time.perf_counter() - t0) * 1e3}
+        if found is None:
+            return self._lost(t, None, lat)
+        est, kf = found
+        self._n_relocalisations += 1
+        self._ref_kf = kf
+        self.state = TrackingState.OK
+        return self._accept(index, t, features, kp_depth, est, lat, relocalised=True)
+
+    def _accept(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None, est: FrameEstimate,
+                lat: dict[str, float], relocalised: bool) -> TrackingResult:
+        """A frame tracked OK: update the motion model, decide on a keyframe, record the pose."""
+        self._velocity = None if relocalised else invert(self._last_T) @ est.T_world_cam
+        self._last_T = est.T_world_cam
+        t0 = time.perf_counter()
+        make_kf = self._need_keyframe(index, est)
+        lat["keyframe_decision"] = (time.perf_counter() - t0) * 1e3
+        loop_closed = False
+        if make_kf:
+            loop_closed = self._insert_keyframe(index, t, features, kp_depth, est, lat)
+        else:
+            ref = self._ref_kf
+            self._records.append(_FrameRecord(t, ref.id, invert(ref.T_world_cam) @ est.T_world_cam, ref.local_scale))
+        return TrackingResult(t, self._last_T.copy(), TrackingState.OK, est.n_matches, est.n_inliers, make_kf,
+                              relocalised=relocalised, loop_closed=loop_closed, latency_ms=lat)
+
+    def _need_keyframe(self, index: int, est: FrameEstimate) -> bool:
+        """ORB-SLAM's rule, simplified for synchronous mapping: tracked share below a ratio of the reference
+        keyframe's well-observed points, or too long since the last keyframe."""
+        c = self.config
+        since = index - self._last_kf_index
+        if since < 1 or est.n_inliers < c.keyframe_min_tracked:
+            return False
+        ref_pts = self.map.keyframe_points(self._ref_kf)
+        ref_tracked = int((self.map.points.n_obs[ref_pts] >= 2).sum())
+        return est.n_inliers < c.keyframe_tracked_ratio * ref_tracked or since >= c.keyframe_max_gap
+
+    def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
+                         est: FrameEstimate, lat: dict[str, float]) -> bool:
+        """Make the frame a keyframe, run local mapping and loop closure on it; True if a loop was closed."""
+        t0 = time.perf_counter()
+        kf = self.map.add_keyframe(index, t, est.T_world_cam, features, kp_depth)
+        self.map.add_observations(kf, est.keypoints, est.point_ids)
+        if kp_depth is not None:
+            new = np.flatnonzero((kf.point_ids < 0) & (kp_depth > 0))
+            X = transform(kf.T_world_cam, backproject(self.K, features.keypoints[new].astype(np.float64),
+                                                      kp_depth[new]))
+            self.map.add_points(kf, new, X)
+        lat.update({f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf).items()})
+        self._add_to_database(kf)
+        self._ref_kf = kf
+        self._last_kf_index = index
+        self._records.append(_FrameRecord(t, kf.id, np.eye(4), kf.local_scale))
+        t1 = time.perf_counter()
+        loop_closed = False
+        if self._loops is not None:
+            loop = self._loops.process(kf)
+            loop_closed = loop is not None and loop.accepted
+            if loop_closed:
+                self._after_map_moved()
+        self._last_T = kf.T_world_cam.copy()
+        lat["mapping"] = (t1 - t0) * 1e3
+        lat["loop"] = (time.perf_counter() - t1) * 1e3
+        return loop_closed
+
+    def _after_map_moved(self) -> None:
+        """Keep the motion model's last pose on the (moved) current reference keyframe's frame."""
+        if self._last_T is not None and self._records:
+            r = self._records[-1]
+            kf = self.map.keyframes[r.ref_kf]
+            rel = r.T_ref_cam.copy()
+            rel[:3, 3] *= kf.local_scale / r.ref_scale
+            self._last_T = kf.T_world_cam @ rel
+
+    def _add_to_database(self, kf: Keyframe) -> None:
+        if self._database is not None:
+            self._database.add(kf.id, self.vocabulary.bow(kf.features.descriptors))

@@ -1,0 +1,112 @@
+"""Frame tracking against the local map, and relocalisation against keyframes after a loss.
+
+Per frame (ORB-SLAM's Tracking, Mur-Artal et al. 2015, Sec. V): project the local map (reference keyframe and its
+best covisible keyframes) into the predicted pose, guided matching within a radius, PnP RANSAC, motion-only BA, then a
+second, tighter search of the local map from the refined pose and a final motion-only BA. All per-point work is
+vectorised; the only loops are over the few passes.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from frontend.features import Features
+from slam.config import SlamConfig
+from slam.local_mapping import visible_mask
+from slam.map import Keyframe, Map
+from slam.matcher import Matcher
+from slam.pose_refinement import pnp_ransac, refine_pose
+
+
+@dataclass
+class FrameEstimate:
+    T_world_cam: np.ndarray
+    keypoints: np.ndarray  # indices of the frame's keypoints matched to map points (inliers)
+    point_ids: np.ndarray
+    n_matches: int
+    latency_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def n_inliers(self) -> int:
+        return len(self.keypoints)
+
+
+class Tracker:
+    def __init__(self, map_: Map, K: np.ndarray, config: SlamConfig, matcher: Matcher):
+        self.map, self.K, self.config, self.matcher = map_, K, config, matcher
+        self._cache_key: tuple[int, int, int] | None = None
+        self._local: np.ndarray = np.zeros(0, np.int64)
+
+    def local_map(self, ref: Keyframe) -> np.ndarray:
+        """Point ids of the reference keyframe and its best covisible keyframes (cached until the map changes)."""
+        key = (ref.id, self.map.version, len(self.map.points))
+        if key != self._cache_key:
+            neighbours, _ = self.map.covisible(ref)
+            kfs = np.concatenate([[ref.id], neighbours[: self.config.local_map_keyframes - 1]]).astype(np.int64)
+            self._local = self.map.local_points(kfs)
+            self._cache_key = key
+        return self._local[self.map.points.alive[self._local]]
+
+    def _search(self, features: Features, T_world_cam: np.ndarray, pids: np.ndarray,
+                radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Guided matches (keypoint index, point id) of the visible points, and the visible ids."""
+        P = self.map.points
+        ok, uv = visible_mask(self.K, features.image_size, T_world_cam, P.position[pids], P.normal[pids],
+                              self.config.max_view_angle_deg)
+        vis = pids[ok]
+        pairs = self.matcher.match_guided(features.descriptors, features.keypoints, P.descriptor[vis], uv[ok], radius)
+        return pairs[:, 0], vis[pairs[:, 1]], vis
+
+    def track(self, features: Features, T_pred: np.ndarray, ref: Keyframe, radius: float) -> FrameEstimate:
+        """Pose of a frame near T_pred, tracked against the local map of `ref`."""
+        c, P = self.config, self.map.points
+        lat: dict[str, float] = {}
+        t0 = time.perf_counter()
+        pids = self.local_map(ref)
+        t1 = time.perf_counter()
+        kp, pt, _ = self._search(features, T_pred, pids, radius)
+        if len(kp) < c.min_tracked:
+            kp, pt, _ = self._search(features, T_pred, pids, 2 * radius)
+        if len(kp) < c.min_tracked:  # the motion model is off (a sudden turn): match the local map unguided
+            pairs = self.matcher.match(features.descriptors, P.descriptor[pids])
+            kp, pt = pairs[:, 0], pids[pairs[:, 1]]
+        t2 = time.perf_counter()
+        uv = features.keypoints.astype(np.float64)
+        T_pnp, pnp_inliers = pnp_ransac(self.K, P.position[pt], uv[kp], c.pnp_reprojection_px, c.pnp_iterations)
+        start = T_pnp if T_pnp is not None and pnp_inliers.sum() >= 10 else T_pred
+        t3 = time.perf_counter()
+        T, inl = refine_pose(self.K, start, P.position[pt], uv[kp], c.pixel_sigma)
+        t4 = time.perf_counter()
+        kp2, pt2, visible = self._search(features, T, pids, c.refine_radius)
+        if len(kp2) >= max(inl.sum(), 6):
+            T, inl2 = refine_pose(self.K, T, P.position[pt2], uv[kp2], c.pixel_sigma)
+            kp, pt, inl = kp2, pt2, inl2
+        P.n_visible[visible] += 1
+        P.n_found[pt[inl]] += 1
+        t5 = time.perf_counter()
+        lat.update(local_map=(t1 - t0) * 1e3, match=(t2 - t1) * 1e3, pnp=(t3 - t2) * 1e3, refine=(t4 - t3) * 1e3,
+                   search_local_map=(t5 - t4) * 1e3)
+        return FrameEstimate(T, kp[inl], pt[inl], len(kp), lat)
+
+    def relocalise(self, features: Features, candidates: list[Keyframe]) -> tuple[FrameEstimate, Keyframe] | None:
+        """Match the frame against each candidate keyframe's points, PnP, then track that keyframe's local map."""
+        c, P = self.config, self.map.points
+        uv = features.keypoints.astype(np.float64)
+        for kf in candidates:
+            kp_kf = np.flatnonzero(kf.point_ids >= 0)
+            pairs = self.matcher.match(features.descriptors, kf.features.descriptors[kp_kf])
+            if len(pairs) < 15:
+                continue
+            pt = kf.point_ids[kp_kf[pairs[:, 1]]]
+            T, inl = pnp_ransac(self.K, P.position[pt], uv[pairs[:, 0]], c.pnp_reprojection_px, 4 * c.pnp_iterations)
+            if T is None or inl.sum() < 10:
+                continue
+            T, inl = refine_pose(self.K, T, P.position[pt], uv[pairs[:, 0]], c.pixel_sigma)
+            if inl.sum() < 10:
+                continue
+            est = self.track(features, T, kf, 2 * c.refine_radius)
+            if est.n_inliers >= c.reloc_min_inliers:
+                return est, kf
+        return None

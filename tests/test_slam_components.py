@@ -1,0 +1,297 @@
+"""Unit tests of the SLAM building blocks: matching, two-view geometry, pose refinement, map bookkeeping,
+bag-of-words vocabulary and the robust pose graph."""
+import numpy as np
+import pytest
+
+from datasets.camera import D455_IR_640
+from datasets.errors import InputError
+from datasets.sim.trajectories import decimate, make_trajectory
+from datasets.trajectory import Trajectory
+from frontend.features import Features
+from slam.depth import depth_at_keypoints
+from slam.evaluation import ate
+from slam.geometry import invert, project, rotation_angle, se3_exp, similarity, split_similarity
+from slam.map import Map
+from slam.matcher import NearestNeighbourMatcher, radius_pairs
+from slam.place_recognition import KeyframeDatabase
+from slam.pose_graph import PoseGraphEdge, optimise_pose_graph, relative
+from slam.pose_refinement import pnp_ransac, refine_pose
+from slam.two_view import reconstruct
+from slam.vocabulary import Vocabulary, build_vocabulary
+
+K = D455_IR_640.K
+
+
+def unit_rows(rng, n, d=64):
+    x = rng.normal(size=(n, d)).astype(np.float32)
+    return x / np.linalg.norm(x, axis=1, keepdims=True)
+
+
+def noisy(rng, d, sigma=0.2):
+    x = d + sigma * rng.normal(size=d.shape).astype(np.float32) / np.sqrt(d.shape[1])
+    return (x / np.linalg.norm(x, axis=1, keepdims=True)).astype(np.float32)
+
+
+# ---- matching ---------------------------------------------------------------------------------------------------
+def test_radius_pairs_equal_brute_force():
+    rng = np.random.default_rng(0)
+    q, t = rng.uniform(0, 200, (300, 2)), rng.uniform(0, 200, (200, 2))
+    iq, it = radius_pairs(q, t, 9.0)
+    d = np.linalg.norm(q[:, None] - t[None], axis=2)
+    assert {(a, b) for a, b in zip(iq, it)} == {tuple(p) for p in np.argwhere(d <= 9.0)}
+
+
+def test_matcher_finds_true_partners_and_is_one_to_one():
+    rng = np.random.default_rng(1)
+    train = unit_rows(rng, 400)
+    perm = rng.permutation(400)
+    query = noisy(rng, train[perm])  # query i is train perm[i]
+    m = NearestNeighbourMatcher()
+    pairs = m.match(query, train)
+    assert len(pairs) > 380 and np.all(perm[pairs[:, 0]] == pairs[:, 1])
+    # guided: each train point predicted 3 px from its keypoint, among decoys nearby
+    xy_train = rng.uniform(0, 600, (400, 2))
+    xy_query = xy_train[perm] + rng.normal(0, 3, (400, 2))
+    guided = m.match_guided(query, xy_query, train, xy_train, radius=12.0)
+    assert len(guided) > 380 and np.all(perm[guided[:, 0]] == guided[:, 1])
+    assert len(np.unique(guided[:, 0])) == len(guided)
+    # a tiny radius finds nothing when predictions are off by 30 px
+    assert len(m.match_guided(query, xy_query + 30, train, xy_train, radius=5.0)) == 0
+
+
+def test_matcher_hamming_on_binary_descriptors():
+    rng = np.random.default_rng(2)
+    bits = rng.random((200, 256)) < 0.5
+    flipped = bits ^ (rng.random(bits.shape) < 0.05)
+    pairs = NearestNeighbourMatcher().match(np.packbits(flipped, axis=1), np.packbits(bits, axis=1))
+    assert len(pairs) > 190 and np.all(pairs[:, 0] == pairs[:, 1])
+
+
+def test_frontend_matcher_is_a_drop_in_replacement():
+    fm = pytest.importorskip("frontend.matching").FrontendMatcher()
+    import torch
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(3)
+    train = unit_rows(rng, 150)
+    query = noisy(rng, train)
+    xy = rng.uniform(0, 300, (150, 2))
+    ours = NearestNeighbourMatcher()
+    assert np.array_equal(np.sort(fm.match(query, train), 0), np.sort(ours.match(query, train), 0))
+    a = fm.match_guided(query, xy + 1, train, xy, 8.0)
+    b = ours.match_guided(query, xy + 1, train, xy, 8.0)
+    assert {tuple(p) for p in a} == {tuple(p) for p in b}
+
+
+# ---- two-view initialisation ------------------------------------------------------------------------------------
+def two_view(X_world, T_world_1, rng, noise=0.5):
+    uv0, z0 = project(K, np.eye(4), X_world)
+    uv1, z1 = project(K, invert(T_world_1), X_world)
+    ok = (z0 > 0) & (z1 > 0) & (uv0 >= 0).all(1) & (uv0 < [640, 480]).all(1) & (uv1 >= 0).all(1) \
+        & (uv1 < [640, 480]).all(1)
+    return uv0[ok] + rng.normal(0, noise, (ok.sum(), 2)), uv1[ok] + rng.normal(0, noise, (ok.sum(), 2)), X_world[ok]
+
+
+def test_two_view_selects_essential_for_depth_and_homography_for_a_plane():
+    rng = np.random.default_rng(4)
+    T = se3_exp(np.array([0.0, 0.08, 0.0, 0.25, 0.0, 0.1]))  # camera 1 in camera 0's frame
+    scene = rng.uniform([-3, -1.5, 2], [3, 1.5, 8], (400, 3))
+    x0, x1, X = two_view(scene, T, rng)
+    rec, reason = reconstruct(K, x0, x1)
+    assert rec is not None, reason
+    assert rec.model == "essential" and rec.ratio_h < 0.45
+    assert np.degrees(rotation_angle(rec.T_0_1[:3, :3].T @ T[:3, :3])) < 0.5
+    t_dir = T[:3, 3] / np.linalg.norm(T[:3, 3])
+    assert np.degrees(np.arccos(np.clip(rec.T_0_1[:3, 3] @ t_dir, -1, 1))) < 3.0
+    # the structure is right up to scale (the reconstruction has a unit baseline)
+    scaled = rec.points * np.linalg.norm(T[:3, 3])
+    assert len(rec.points) > 300
+    assert np.median(np.linalg.norm(scaled - X[rec.match_index], axis=1) / X[rec.match_index, 2]) < 0.05
+
+    wall = np.column_stack([rng.uniform(-3, 3, 400), rng.uniform(-1.5, 1.5, 400), np.full(400, 4.0)])
+    x0, x1, _ = two_view(wall, T, rng)
+    rec, reason = reconstruct(K, x0, x1)
+    assert rec is not None, reason
+    assert rec.model == "homography" and rec.ratio_h > 0.45
+    assert np.degrees(rotation_angle(rec.T_0_1[:3, :3].T @ T[:3, :3])) < 1.0
+    assert np.allclose(rec.points[:, 2] / np.median(rec.points[:, 2]), 1.0, atol=0.1)  # the plane is recovered
+
+
+def test_two_view_refuses_pure_rotation():
+    rng = np.random.default_rng(5)
+    T = se3_exp(np.array([0.0, 0.15, 0.0, 0.0, 0.0, 0.0]))
+    x0, x1, _ = two_view(rng.uniform([-3, -1.5, 2], [3, 1.5, 8], (400, 3)), T, rng)
+    rec, reason = reconstruct(K, x0, x1)
+    assert rec is None and ("parallax" in reason or "triangulate" in reason or "ambiguous" in reason)
+
+
+# ---- pose refinement --------------------------------------------------------------------------------------------
+def test_pnp_and_motion_only_ba_reject_outliers():
+    rng = np.random.default_rng(6)
+    X = rng.uniform([-2, -1, 2], [2, 1, 6], (600, 3))
+    T = se3_exp(np.array([0.05, -0.1, 0.02, 0.1, 0.05, -0.2]))
+    uv, _ = project(K, invert(T), X)
+    uv += rng.normal(0, 0.5, uv.shape)
+    uv[:60] += rng.uniform(15, 60, (60, 2)) * rng.choice([-1, 1], (60, 2))
+    T_pnp, inl = pnp_ransac(K, X, uv, 4.0, 100)
+    assert T_pnp is not None and inl[60:].mean() > 0.95 and inl[:60].mean() < 0.1
+    start = T @ se3_exp(np.array([0.02, 0.02, -0.01, 0.05, -0.03, 0.04]))  # ~2° and ~7 cm off
+    T_ref, inl = refine_pose(K, start, X, uv)
+    assert np.linalg.norm(T_ref[:3, 3] - T[:3, 3]) < 0.005
+    assert np.degrees(rotation_angle(T_ref[:3, :3].T @ T[:3, :3])) < 0.1
+    assert not inl[:60].any() and inl[60:].mean() > 0.95
+    # wrong matches to points behind the camera must not derail the refinement
+    X_bad = np.vstack([X, np.column_stack([rng.uniform(-1, 1, (5, 2)), np.full(5, -2.0)]) + T[:3, 3]])
+    uv_bad = np.vstack([uv, rng.uniform(0, 480, (5, 2))])
+    T_ref, inl = refine_pose(K, start, X_bad, uv_bad)
+    assert np.linalg.norm(T_ref[:3, 3] - T[:3, 3]) < 0.005 and inl[60:600].mean() > 0.95 and not inl[600:].any()
+
+
+# ---- map bookkeeping --------------------------------------------------------------------------------------------
+def tiny_features(n, rng):
+    return Features(rng.uniform(0, 600, (n, 2)).astype(np.float32), np.ones(n, np.float32), unit_rows(rng, n),
+                    False, (640, 480))
+
+
+def test_map_fusion_and_removal_keep_both_indices_consistent():
+    rng = np.random.default_rng(7)
+    m = Map(64, False)
+    a = m.add_keyframe(0, 0.0, np.eye(4), tiny_features(10, rng))
+    b = m.add_keyframe(1, 0.1, np.eye(4), tiny_features(10, rng))
+    pa = m.add_points(a, np.arange(5), rng.uniform(1, 2, (5, 3)))
+    pb = m.add_points(b, np.arange(5), rng.uniform(1, 2, (5, 3)))
+    m.add_observations(b, np.array([7]), pa[:1])  # b also sees a's point 0 at keypoint 7
+    ids, counts = m.covisible(a)
+    assert list(ids) == [1] and list(counts) == [1]
+    m.fuse_points(pb[:2], pa[:2])  # b's points 0,1 are duplicates of a's 0,1
+    assert not m.points.alive[pb[:2]].any()
+    assert b.point_ids[0] == -1 and b.point_ids[7] == pa[0]  # b kept one observation of the survivor
+    assert b.point_ids[1] == pa[1] and m.points.n_obs[pa[1]] == 2 and m.points.n_obs[pa[0]] == 2
+    live = m.obs_alive
+    for kf_id, p, kp in zip(m.obs_kf[live], m.obs_point[live], m.obs_kp[live]):
+        assert m.keyframes[kf_id].point_ids[kp] == p
+    m.remove_points(pa[1:2])
+    assert a.point_ids[1] == -1 and b.point_ids[1] == -1 and m.points.n_obs[pa[1]] == 0
+
+
+def test_depth_at_keypoints_validates_and_masks():
+    depth = np.zeros((480, 640), np.uint16)
+    depth[100, 200], depth[10, 10], depth[20, 20] = 1500, 50, 20000
+    z = depth_at_keypoints(depth, np.array([[200.2, 99.8], [10, 10], [20, 20], [300, 300]]), 0.001, 0.1, 8.0)
+    assert np.allclose(z, [1.5, 0.0, 0.0, 0.0])
+    with pytest.raises(InputError):
+        depth_at_keypoints(depth.astype(np.float32), np.zeros((1, 2)), 0.001, 0.1, 8.0)
+
+
+# ---- vocabulary -------------------------------------------------------------------------------------------------
+def clustered_sets(rng, centres, n_sets, per_set):
+    sets = []
+    for _ in range(n_sets):
+        which = rng.integers(0, len(centres), per_set)
+        sets.append(noisy(rng, centres[which], 0.3))
+    return sets
+
+
+def test_vocabulary_recovers_clusters_and_round_trips(tmp_path):
+    rng = np.random.default_rng(8)
+    centres = unit_rows(rng, 16)
+    vocab = build_vocabulary(clustered_sets(rng, centres, 30, 100), k=16, seed=0)
+    words = vocab.words(centres)
+    assert len(np.unique(words)) == 16  # every true cluster its own word
+    probe = noisy(rng, centres[[3, 3, 5, 9]], 0.3)
+    assert np.array_equal(vocab.words(probe), words[[3, 3, 5, 9]])
+    path = tmp_path / "vocab.npz"
+    vocab.save(path)
+    again = Vocabulary.load(path)
+    assert np.array_equal(again.centroids, vocab.centroids) and np.array_equal(again.idf, vocab.idf)
+    data = bytearray(path.read_bytes())
+    data[-10] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(InputError, match="sha256"):
+        Vocabulary.load(path)
+    (tmp_path / "vocab.npz.sha256").unlink()
+    with pytest.raises(InputError, match="checksum"):
+        Vocabulary.load(path)
+    with pytest.raises(InputError, match="expects float"):
+        vocab.words(np.zeros((3, 32), np.uint8))
+
+
+def test_vocabulary_clusters_binary_descriptors_by_hamming():
+    rng = np.random.default_rng(12)
+    centres = rng.random((8, 256)) < 0.5
+    sets = [np.packbits(centres[rng.integers(0, 8, 50)] ^ (rng.random((50, 256)) < 0.05), axis=1)
+            for _ in range(20)]
+    vocab = build_vocabulary(sets, k=8, seed=0)
+    assert vocab.binary and vocab.descriptor_dim == 32
+    words = vocab.words(np.packbits(centres, axis=1))
+    assert len(np.unique(words)) == 8
+    probe = centres[[1, 4]] ^ (rng.random((2, 256)) < 0.05)
+    assert np.array_equal(vocab.words(np.packbits(probe, axis=1)), words[[1, 4]])
+
+
+def test_database_ranks_the_same_place_first():
+    rng = np.random.default_rng(9)
+    centres = unit_rows(rng, 64)
+    vocab = build_vocabulary(clustered_sets(rng, centres, 40, 200), k=64, seed=1)
+    # a place shows a handful of words many times; places overlap only by chance
+    places = [rng.choice(64, 10, replace=False)[rng.integers(0, 10, 200)] for _ in range(10)]
+    db = KeyframeDatabase(vocab)
+    for i, p in enumerate(places):
+        db.add(i, vocab.bow(noisy(rng, centres[p], 0.3)))
+    revisit = vocab.bow(noisy(rng, centres[places[6][:120]], 0.3))  # place 6 again, partly seen
+    ids, scores = db.query(revisit)
+    assert ids[0] == 6 and scores[0] > 1.5 * scores[1]
+    ids, _ = db.query(revisit, exclude=np.array([6]))
+    assert 6 not in ids
+    assert KeyframeDatabase.score(revisit, revisit) == pytest.approx(1.0, abs=1e-5)
+
+
+# ---- pose graph -------------------------------------------------------------------------------------------------
+def drifted_sq2(similarity_mode):
+    """SQ2 keyframes with odometry that drifts (a yaw bias and, for Sim(3), a scale creep), true loops between laps
+    and five false loops with random wrong relative poses between far-apart keyframes."""
+    gt = decimate(make_trajectory("sq2", np.zeros(2), 1.3, np.array([3.0, 0.5, 0.5])), 15)
+    P, n = gt.poses, len(gt)
+    rng = np.random.default_rng(10)
+    est, odometry = [P[0]], []
+    for i in range(1, n):
+        rel = relative(P[i - 1], P[i]) @ se3_exp(np.r_[rng.normal(0, 0.003, 3) + [0, 0.004, 0],
+                                                       rng.normal(0, 0.005, 3)])
+        if similarity_mode:
+            rel = rel @ np.diag([1.01, 1.01, 1.01, 1.0])
+        est.append(est[-1] @ rel)
+        odometry.append(PoseGraphEdge(i - 1, i, rel))
+    half = n // 2
+    loops = []
+    for i in range(2, half - 2, 6):
+        j = half + int(np.argmin(np.linalg.norm(P[half:, :3, 3] - P[i, :3, 3], axis=1)))
+        loops.append(PoseGraphEdge(i, j, relative(P[i], P[j])))
+    false = [PoseGraphEdge(int(rng.integers(0, half - 10)), int(rng.integers(half + 10, n)),
+                           se3_exp(np.r_[rng.normal(0, 0.8, 3), rng.normal(0, 1.5, 3)])) for _ in range(5)]
+    return gt, np.stack(est), odometry, loops, false
+
+
+def rigid_part(S):
+    out = []
+    for s in S:
+        R, t, _ = split_similarity(s)
+        out.append(similarity(R, t, 1.0))
+    return np.stack(out)
+
+
+@pytest.mark.parametrize("similarity_mode", [False, True])
+def test_pose_graph_closes_loops_and_rejects_false_ones(similarity_mode):
+    gt, est, odometry, loops, false = drifted_sq2(similarity_mode)
+    align = "sim3" if similarity_mode else "se3"
+
+    def err(poses):
+        return ate(gt, Trajectory(gt.t, poses), align).stats.rmse
+
+    drift = err(est)
+    clean = optimise_pose_graph(est, odometry, loops, similarity_mode)
+    robust = optimise_pose_graph(est, odometry, loops + false, similarity_mode)
+    assert drift > 0.1
+    assert err(rigid_part(clean.S_world_node)) < 0.25 * drift
+    assert clean.loop_inliers.all()
+    assert robust.loop_inliers[: len(loops)].all() and not robust.loop_inliers[len(loops):].any()
+    assert err(rigid_part(robust.S_world_node)) < 1.1 * err(rigid_part(clean.S_world_node)) + 0.005

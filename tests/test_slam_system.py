@@ -1,0 +1,213 @@
+"""End-to-end SLAM on a synthetic world without images: landmarks on the walls and floor of a room, features from
+projecting them (pixel noise, spurious keypoints, descriptor noise), camera paths from datasets.sim.trajectories."""
+import copy
+import dataclasses
+
+import numpy as np
+import pytest
+
+from datasets.camera import D455_IR_640
+from datasets.errors import InputError
+from datasets.sim.trajectories import decimate, make_trajectory
+from frontend.features import Features
+from slam.config import SlamConfig
+from slam.evaluation import ate, path_length
+from slam.geometry import se3_exp
+from slam.results import TrackingState
+from slam.synthetic import SensorModel, make_room, sequence
+from slam.system import TRACKER_STAGES, Slam
+from slam.vocabulary import build_vocabulary
+
+CAM = D455_IR_640
+CENTRE, HALF, TARGET = np.zeros(2), 1.3, np.array([3.0, 0.5, 0.5])
+SENSOR = SensorModel(max_features=250)
+EVERY = 6  # 30 fps paths at 5 fps keep the tests fast
+
+
+@pytest.fixture(scope="module")
+def world():
+    return make_room(n_landmarks=1500, seed=2)
+
+
+@pytest.fixture(scope="module")
+def vocabulary():
+    """Trained on another room and path than the ones tested, as a shipped vocabulary would be."""
+    other = make_room(n_landmarks=1500, seed=11)
+    path = decimate(make_trajectory("sq1", CENTRE, HALF, TARGET, seed=5), 15)
+    sets = [f.features.descriptors for f in sequence(other, CAM, path, SENSOR, seed=9)]
+    return build_vocabulary(sets, k=128, seed=0, iterations=10, max_samples=6000)
+
+
+def run(world, seq, mode, vocabulary=None, config=SlamConfig(), sensor=SENSOR, sensor_camera=CAM,
+        features_hook=None, poses_hook=None):
+    gt = decimate(make_trajectory(seq, CENTRE, HALF, TARGET, seed=1), EVERY)
+    if poses_hook is not None:
+        gt = poses_hook(gt)
+    slam = Slam(CAM, mode, config, vocabulary=vocabulary)
+    results = []
+    for i, frame in enumerate(sequence(world, sensor_camera, gt, sensor, seed=3, with_depth=mode == "rgbd")):
+        features = features_hook(i, frame.features) if features_hook else frame.features
+        results.append(slam.process(frame.t, features, frame.depth))
+    slam.finish()
+    return slam, gt, results
+
+
+def first_ok(results):
+    return next(i for i, r in enumerate(results) if r.state is TrackingState.OK)
+
+
+def test_monocular_sq1_initialises_and_tracks_the_whole_lap(world):
+    slam, gt, results = run(world, "sq1", "mono")
+    start = first_ok(results)
+    assert results[start].initialised and start < 15
+    assert all(r.state is TrackingState.OK and r.T_world_cam is not None for r in results[start:])
+    assert all(r.state is TrackingState.NOT_INITIALISED and r.T_world_cam is None for r in results[:start])
+    traj = slam.trajectory()
+    assert len(traj) == len(results) - start + 1  # the initialisation reference frame gets a pose too
+    err = ate(gt, traj, "sim3").stats.rmse
+    assert err < 0.01 * path_length(gt)
+    st = slam.stats
+    assert 10 < st.n_keyframes < len(results) / 2 and st.n_map_points > 500
+    assert len(slam.keyframe_trajectory()) == st.n_keyframes
+    assert slam.map_points().shape == (st.n_map_points, 3)
+    tracker_ms = sum(st.latency[s].mean_ms for s in TRACKER_STAGES)
+    assert tracker_ms < 30
+    assert sum(r.is_keyframe for r in results) == st.n_keyframes - 1  # all but the initialisation reference
+
+
+def distance_to_room(world, X):
+    """Distance of each point to the nearest wall or the floor."""
+    walls = np.minimum(np.abs(X[:, :2] - world.room_min[:2]), np.abs(world.room_max[:2] - X[:, :2])).min(1)
+    return np.minimum(walls, np.abs(X[:, 2] - world.room_min[2]))
+
+
+def test_rgbd_sq1_is_metric(world):
+    slam, gt, results = run(world, "sq1", "rgbd")
+    assert results[0].state is TrackingState.OK and results[0].initialised
+    assert all(r.state is TrackingState.OK for r in results)
+    traj = slam.trajectory()
+    rigid = ate(gt, traj, "se3")
+    assert rigid.stats.rmse < 0.03
+    assert ate(gt, traj, "sim3").alignment.scale == pytest.approx(1.0, abs=0.02)
+    # the map, moved into the world frame by the same rigid alignment, lies on the room's walls and floor
+    al = rigid.alignment
+    X = slam.map_points() @ al.R.T + al.t
+    off_surface = distance_to_room(world, X)
+    assert np.median(off_surface) < 0.025 and np.percentile(off_surface, 75) < 0.05
+
+
+def test_no_parallax_does_not_initialise(world):
+    def spin_in_place(gt):  # the SQ1 rotations at a fixed position: pure rotation, no baseline
+        poses = gt.poses.copy()
+        poses[:, :3, 3] = poses[0, :3, 3]
+        return dataclasses.replace(gt, poses=poses)
+
+    slam, _, results = run(world, "sq1", "mono", poses_hook=spin_in_place)
+    assert all(r.state is TrackingState.NOT_INITIALISED for r in results)
+    assert len(slam.trajectory()) == 0 and slam.stats.initialised_at is None
+    assert slam.init_failure  # says why (parallax, ambiguous decomposition, ...)
+
+
+def test_random_features_do_not_initialise(world):
+    rng = np.random.default_rng(0)
+
+    def scramble(i, f):
+        d = rng.normal(size=f.descriptors.shape).astype(np.float32)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        kp = rng.uniform(0, [CAM.width - 1, CAM.height - 1], f.keypoints.shape).astype(np.float32)
+        return Features(kp, f.scores, d, False, f.image_size)
+
+    gt = decimate(make_trajectory("sq1", CENTRE, HALF, TARGET, seed=1), EVERY)
+    slam = Slam(CAM, "mono")
+    for i, frame in zip(range(40), sequence(world, CAM, gt, SENSOR, seed=3)):
+        assert slam.process(frame.t, scramble(i, frame.features)).state is TrackingState.NOT_INITIALISED
+    assert "matches" in slam.init_failure
+
+
+@pytest.mark.parametrize("mode, use_vocabulary", [("mono", True), ("rgbd", False)])
+def test_lost_then_relocalised(world, vocabulary, mode, use_vocabulary):
+    blank = range(45, 52)
+
+    def blackout(i, f):
+        return Features.empty(f.dim, f.binary, f.image_size) if i in blank else f
+
+    slam, gt, results = run(world, "sq1", mode, vocabulary if use_vocabulary else None, features_hook=blackout)
+    assert all(results[i].state is TrackingState.LOST and results[i].T_world_cam is None for i in blank)
+    back = next(i for i in range(blank[-1] + 1, len(results)) if results[i].state is TrackingState.OK)
+    assert results[back].relocalised and back <= blank[-1] + 3
+    assert all(r.state is TrackingState.OK for r in results[back:])
+    assert slam.stats.n_relocalisations == 1 and slam.stats.n_lost == len(blank) + back - blank[-1] - 1
+    traj = slam.trajectory()
+    assert not np.isin(gt.t[list(blank)], traj.t).any()
+    assert ate(gt, traj, "sim3" if mode == "mono" else "se3").stats.rmse < 0.01 * path_length(gt)
+
+
+@pytest.fixture(scope="module")
+def drifting_sq2(world, vocabulary):
+    """SQ2 seen through a camera whose focal length is 2% longer than calibrated: the odometry drifts (each turn
+    comes out too large), so the second lap starts off the first; with and without loop closure."""
+    true_cam = dataclasses.replace(CAM, fx=CAM.fx * 1.02, fy=CAM.fy * 1.02)
+    closed = run(world, "sq2", "mono", vocabulary, sensor_camera=true_cam)
+    open_ = run(world, "sq2", "mono", None, sensor_camera=true_cam)  # no vocabulary: no loop closure
+    return closed, open_
+
+
+@pytest.mark.slow
+def test_loop_closure_removes_drift_on_sq2(drifting_sq2):
+    (slam, gt, results), (slam_open, _, _) = drifting_sq2
+    err_open = ate(gt, slam_open.trajectory(), "sim3").stats.rmse
+    err_closed = ate(gt, slam.trajectory(), "sim3").stats.rmse
+    assert err_open > 0.1  # the injected drift is real
+    assert err_closed < 0.3 * err_open
+    accepted = [lc for lc in slam.loop_closures if lc.accepted]
+    assert accepted and all(lc.query_kf - lc.match_kf >= SlamConfig().loop_min_keyframe_gap for lc in accepted)
+    assert any(r.loop_closed for r in results) and slam_open.loop_closures == []
+
+
+@pytest.mark.slow
+def test_false_loops_are_rejected(drifting_sq2):
+    slam, gt, _ = copy.deepcopy(drifting_sq2[0])
+    before = ate(gt, slam.trajectory(), "sim3").stats.rmse
+    kf = slam.keyframe_trajectory()
+    centres = np.stack([gt.poses[np.argmin(np.abs(gt.t - t)), :3, 3] for t in kf.t])
+    rng = np.random.default_rng(4)
+    injected = 0
+    while injected < 5:  # random wrong relative poses between keyframes that are far apart
+        a, b = sorted(rng.integers(0, len(kf), 2))
+        if b - a < 20 or np.linalg.norm(centres[a] - centres[b]) < 1.0:
+            continue
+        wrong = se3_exp(np.r_[rng.normal(0, 0.5, 3), rng.normal(0, 1.0, 3)])
+        assert not slam.add_loop_constraint(int(a), int(b), wrong).accepted
+        injected += 1
+    after = ate(gt, slam.trajectory(), "sim3").stats.rmse
+    assert after < 1.05 * before + 0.002
+    loops = slam.loop_closures
+    assert sum(lc.external and not lc.accepted for lc in loops) == 5
+    assert all(lc.accepted for lc in loops if not lc.external) == all(
+        lc.accepted for lc in drifting_sq2[0][0].loop_closures)
+
+
+def test_binary_descriptors_track(world):
+    sensor = dataclasses.replace(SENSOR, binary=True)
+    slam, gt, results = run(world, "fb", "mono", sensor=sensor)
+    start = first_ok(results)
+    assert all(r.state is TrackingState.OK for r in results[start:])
+    assert ate(gt, slam.trajectory(), "sim3").stats.rmse < 0.02 * path_length(gt)
+
+
+def test_user_errors_are_input_errors(world, vocabulary):
+    with pytest.raises(InputError, match="mode"):
+        Slam(CAM, "stereo")
+    frame = next(sequence(world, CAM, decimate(make_trajectory("sq1", CENTRE, HALF, TARGET), 30), SENSOR))
+    small = Features(frame.features.keypoints, frame.features.scores, frame.features.descriptors, False, (320, 240))
+    with pytest.raises(InputError, match="320×240"):
+        Slam(CAM, "mono").process(0.0, small)
+    with pytest.raises(InputError, match="depth image"):
+        Slam(CAM, "rgbd").process(0.0, frame.features, np.zeros((240, 320), np.uint16))
+    binary = dataclasses.replace(vocabulary, binary=True, descriptor_dim=32)
+    with pytest.raises(InputError, match="vocabulary"):
+        Slam(CAM, "mono", vocabulary=binary).process(0.0, frame.features)
+    slam = Slam(CAM, "mono")
+    slam.process(0.0, frame.features)
+    with pytest.raises(InputError, match="vocabulary"):
+        slam.add_loop_constraint(0, 1, np.eye(4))
