@@ -12,6 +12,7 @@ from pathlib import Path
 import torch
 
 from datasets.errors import InputError
+from datasets.training_inputs import TrainingInput, check_training_scene, resolve_input
 from denoise.loss import DenoiseLossConfig
 from denoise.perceptual import DEFAULT_EXTRACTOR, FEATURE_EXTRACTORS
 from denoise.train import TrainConfig, train
@@ -19,7 +20,6 @@ from denoise.train_data import Sequence, split_by_sequence
 from denoise.weights import MODELS
 
 HELP = "train a denoiser (clear-ir, unet, zero-dce) on recordings; resumable, torchrun-ready"
-SCENE_META = "meta.json"
 VAL_FRACTION = 0.1
 
 
@@ -46,50 +46,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--perceptual-weights", default=None, metavar="FILE",
                         help="weights of the extractor (a torchvision vgg19 state dict for vgg19)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-
-
-@dataclass
-class TrainingInput:
-    """One recording named on the command line: the path to open, the sequence's name, its simulator metadata."""
-
-    recording: Path
-    name: str
-    meta: dict | None
-
-
-def resolve_input(path: Path) -> TrainingInput:
-    """A bag, a ROS2 folder, or a simulator output folder (meta.json beside seq.bag; named after the folder, since
-    every simulator bag is called seq)."""
-    if not path.exists():
-        raise InputError(f"{path}: recording not found")
-    meta_path = path / SCENE_META if path.is_dir() else path.parent / SCENE_META
-    if not meta_path.is_file():
-        return TrainingInput(path, path.stem if path.is_file() else path.name, None)
-    try:
-        meta = json.loads(meta_path.read_text())
-        if not isinstance(meta, dict):
-            raise ValueError
-    except (ValueError, UnicodeDecodeError):
-        raise InputError(f"{meta_path}: not a JSON object") from None
-    folder = meta_path.parent
-    recording = folder / meta["bag"] if path.is_dir() and isinstance(meta.get("bag"), str) else path
-    return TrainingInput(recording, folder.name, meta)
-
-
-def check_training_scene(item: TrainingInput) -> None:
-    """Refuse recordings of reserved test scenes: datasets.sim.scenes decides on the scene a simulator output's
-    meta.json names. Without that module the scene cannot be cleared, so the recording is refused, not trusted."""
-    scene = (item.meta or {}).get("scene")
-    if scene is None:
-        return
-    try:
-        from datasets.sim.scenes import require_training_scene
-    except ModuleNotFoundError as e:
-        if e.name not in ("datasets.sim", "datasets.sim.scenes"):
-            raise
-        raise InputError(f"{item.recording}: scene {scene!r} cannot be checked against the reserved test scenes "
-                         "(datasets.sim.scenes is missing)") from None
-    require_training_scene(scene)
 
 
 def _sequence(item: TrainingInput) -> Sequence:

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from datasets.errors import InputError
+from datasets import training_inputs
 from denoise import train_command
 from denoise.augment import AugmentConfig
 from denoise.registry import make_denoiser
@@ -202,7 +203,7 @@ def test_simulator_folders_are_sequences_named_after_the_folder(tmp_path, fake_r
     assert FakeRecording.opened == [f / "seq.bag" for f in folders]
     record = json.loads((tmp_path / "out" / "unet.json").read_text())
     assert sorted(record["train_sequences"] + record["val_sequences"]) == ["sim_0", "sim_1", "sim_2"]
-    inside = train_command.resolve_input(folders[0] / "seq.bag")  # the bag itself, named by its folder
+    inside = training_inputs.resolve_input(folders[0] / "seq.bag")  # the bag itself, named by its folder
     assert inside.name == "sim_0" and inside.meta["scene"] == "office-1"
 
 
@@ -215,22 +216,13 @@ def test_reserved_scenes_are_refused(tmp_path, fake_reader, monkeypatch):
         train_command.run(command_args([train_folder, test_folder / "seq.bag"], tmp_path / "out"))
     assert not (tmp_path / "out").exists()  # refused before anything was read or written
 
-    def require_training_scene(scene):
-        if "reserved" in scene:
-            raise InputError(f"scene {scene} is reserved for testing")
-
-    monkeypatch.setitem(sys.modules, "datasets.sim.scenes",
-                        types.SimpleNamespace(require_training_scene=require_training_scene))
-    reserved = simulator_output(tmp_path / "sim_c", "office_reserved")
-    with pytest.raises(InputError, match="office_reserved is reserved"):
-        train_command.check_training_scene(train_command.resolve_input(reserved))
-    train_command.check_training_scene(train_command.resolve_input(train_folder))  # a training scene passes
-    monkeypatch.setitem(sys.modules, "datasets.sim.scenes", None)  # the simulator not installed
-    with pytest.raises(InputError, match="cannot be checked"):
-        train_command.check_training_scene(train_command.resolve_input(train_folder))
+    unknown = simulator_output(tmp_path / "sim_c", "office-99")
+    with pytest.raises(InputError, match="unknown scene 'office-99'"):
+        training_inputs.check_training_scene(training_inputs.resolve_input(unknown))
+    training_inputs.check_training_scene(training_inputs.resolve_input(train_folder))  # a training scene passes
     (train_folder / "meta.json").write_text("{not json")
     with pytest.raises(InputError, match="meta.json"):
-        train_command.resolve_input(train_folder)
+        training_inputs.resolve_input(train_folder)
 
 
 TORCHRUN_SCRIPT = textwrap.dedent("""
