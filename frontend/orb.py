@@ -17,11 +17,14 @@ class OrbOptions(ExtractorOptions):
     """Scores are OpenCV's Harris responses (≈1e-5…1e-3), so the default threshold keeps every FAST corner.
 
     ORB cannot describe a keypoint closer than its 31-pixel patch allows to the edge; `border` only widens that margin.
+    Like ORB-SLAM (iniThFAST 20, minThFAST 7), a frame that yields fewer than half of top_k corners at fast_threshold
+    is detected again at min_fast_threshold, so dark, low-contrast frames (denoised IR in a dark room) still track.
     """
 
     detection_threshold: float = 0.0
     nms_radius: int = 3
     fast_threshold: int = 20
+    min_fast_threshold: int = 7
     n_levels: int = 8
     scale_factor: float = 1.2
 
@@ -38,9 +41,10 @@ class OrbExtractor(Extractor):
             raise InputError("orb: takes no weights")
         o = self.options
         # Ask for more than top_k: radius suppression and the threshold below thin them out.
-        self._orb = cv2.ORB_create(nfeatures=max(4 * o.top_k, 500) if o.top_k else 100000,
-                                   scaleFactor=o.scale_factor, nlevels=o.n_levels, fastThreshold=o.fast_threshold,
-                                   scoreType=cv2.ORB_HARRIS_SCORE)
+        self._orb, self._orb_low = (
+            cv2.ORB_create(nfeatures=max(4 * o.top_k, 500) if o.top_k else 100000, scaleFactor=o.scale_factor,
+                           nlevels=o.n_levels, fastThreshold=threshold, scoreType=cv2.ORB_HARRIS_SCORE)
+            for threshold in (o.fast_threshold, o.min_fast_threshold))
 
     def _extract_checked(self, images: list[np.ndarray]) -> list[Features]:
         return [self._extract_one(im) for im in images]
@@ -48,6 +52,8 @@ class OrbExtractor(Extractor):
     def _extract_one(self, image: np.ndarray) -> Features:
         h, w = image.shape
         keypoints, descriptors = self._orb.detectAndCompute(image, None)
+        if self.options.top_k and len(keypoints) < self.options.top_k // 2:
+            keypoints, descriptors = self._orb_low.detectAndCompute(image, None)
         if descriptors is None or not keypoints:
             return Features.empty(32, True, (w, h))
         xy = np.array([k.pt for k in keypoints], np.float32)

@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("slam.run_command", "run SLAM on a RealSense bag: preprocess (--frontend), extract, track, map, close loops"),
     "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
     "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag"),
+    "build-vocabulary": ("slam.vocabulary_command", "build the place-recognition vocabulary from training recordings"),
     "train-denoiser": ("denoise.train_command", "train a denoiser (clear-ir, unet, zero-dce) on recordings; resumable, torchrun-ready"),
     "train-features": ("frontend.train_command", "train the SuperPoint-style extractor (synthetic shapes, then joint)"),
 }

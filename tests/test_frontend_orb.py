@@ -62,3 +62,10 @@ def test_orb_on_a_blank_image_returns_empty_features_of_the_right_kind():
     f = make_extractor("orb").extract(np.full((64, 80), 100, np.uint8))
     assert len(f) == 0 and f.descriptors.shape == (0, 32) and f.descriptors.dtype == np.uint8
     assert f.image_size == (80, 64)
+
+
+def test_orb_finds_corners_in_a_dark_low_contrast_frame():
+    """A dark room's denoised IR frame: contrast below FAST's usual threshold of 20 grey levels still gives corners."""
+    dark = (textured(3).astype(np.float32) * 0.12 + 10).astype(np.uint8)
+    assert np.ptp(dark) < 40
+    assert len(make_extractor("orb", top_k=500).extract(dark)) > 100
