@@ -8,6 +8,7 @@ import torch
 from datasets.errors import InputError
 from denoise.base import Denoiser, Identity, TorchDenoiser
 from denoise.classical import Clahe, IRClassical, Retinex
+from denoise.onnx_runtime import inference_model
 from denoise.weights import MODELS, default_weights_path, load_weights
 from denoise.zero_dce import ZeroDCEGrey
 
@@ -15,9 +16,11 @@ DENOISERS = ("clear-ir", "unet", "clahe", "retinex", "ir-classical", "zero-dce",
 _CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "raw": Identity}
 
 
-def make_denoiser(name: str, weights: str | Path | None = None, device: str = "cpu") -> Denoiser:
+def make_denoiser(name: str, weights: str | Path | None = None, device: str = "cpu",
+                  backend: str = "auto") -> Denoiser:
     """The denoiser called `name`. Learned ones load `weights` (default: the shipped file in denoise/weights/);
-    a missing or corrupt file raises InputError naming it."""
+    a missing or corrupt file raises InputError naming it. They run on `backend` (denoise.onnx_runtime): "auto"
+    is onnxruntime on the CPU where it is installed, else eager torch; build them after torch.set_num_threads."""
     if name in _CLASSICAL:
         if weights is not None:
             raise InputError(f"--weights: {name} is not a learned method and takes no weights")
@@ -32,5 +35,6 @@ def make_denoiser(name: str, weights: str | Path | None = None, device: str = "c
         raise InputError(f"--device {device}: CUDA is not available on this machine")
     model = load_weights(weights if weights is not None else default_weights_path(name), name)
     if name == "zero-dce":
-        return TorchDenoiser(name, ZeroDCEGrey(model), device, input_stream="color")
-    return TorchDenoiser(name, model, device)
+        return TorchDenoiser(name, inference_model(ZeroDCEGrey(model), name, 3, device, backend), device,
+                             input_stream="color")
+    return TorchDenoiser(name, inference_model(model, name, 1, device, backend), device)

@@ -19,6 +19,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
     "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag"),
     "build-vocabulary": ("slam.vocabulary_command", "build the place-recognition vocabulary from training recordings"),
+    "denoise": ("denoise.denoise_command", "denoise IR frames: a bag (adds a denoised IR1 topic beside the raw one), an image or a folder"),
+    "eval-denoise": ("denoise.eval_command", "score every denoiser on the reserved test scenes (PSNR/SSIM, dot residual, ArUco, latency) and real IR"),
     "train-denoiser": ("denoise.train_command", "train a denoiser (clear-ir, unet, zero-dce) on recordings; resumable, torchrun-ready"),
     "train-features": ("frontend.train_command", "train the SuperPoint-style extractor (synthetic shapes, then joint)"),
 }
