@@ -60,6 +60,8 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     resume: bool = False
+    stop_after: int | None = None  # end this invocation after this many epochs in all (the schedule still spans
+    # `epochs`): CPU training in chunks, continued later with resume
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     loss: DenoiseLossConfig = field(default_factory=DenoiseLossConfig)
 
@@ -168,7 +170,7 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
         raise InputError(f"--crop {config.crop}: must be a positive multiple of 8")
     for flag, value in (("--epochs", config.epochs), ("--batch-size", config.batch_size),
                         ("--crops-per-frame", config.crops_per_frame), ("--every", config.every),
-                        ("--patience", config.patience)):
+                        ("--patience", config.patience), ("--stop-after", config.stop_after or 1)):
         if value < 1:
             raise InputError(f"{flag} {value}: must be at least 1")
     checkpoint_path = Path(config.out_dir) / CHECKPOINT
@@ -226,7 +228,8 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         state = ckpt["state"]
         _set_rng_state(ctx, ckpt["rng"])
 
-    while state["epoch"] < config.epochs and state["bad_epochs"] < config.patience:
+    last_epoch = min(config.epochs, config.stop_after or config.epochs)
+    while state["epoch"] < last_epoch and state["bad_epochs"] < config.patience:
         epoch = state["epoch"]
         train_set.set_epoch(epoch)
         sampler.set_epoch(epoch)

@@ -46,6 +46,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--perceptual-weights", default=None, metavar="FILE",
                         help="weights of the extractor (a torchvision vgg19 state dict for vgg19)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
+                        help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
+                             "the learning-rate schedule still spans --epochs, and --resume continues later")
 
 
 def _sequence(item: TrainingInput) -> Sequence:
@@ -102,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     config = TrainConfig(
         model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
         crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
-        device=args.device, resume=args.resume,
+        device=args.device, resume=args.resume, stop_after=args.stop_after,
         loss=DenoiseLossConfig(perceptual_extractor=args.perceptual, perceptual_weights=args.perceptual_weights),
     )
     result = train(config, [sequences[n] for n in train_names], [sequences[n] for n in val_names], command_line(args))

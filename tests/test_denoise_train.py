@@ -255,3 +255,12 @@ def test_two_process_distributed_training(tmp_path):
     assert len(checkpoint["rng"]) == 2  # both ranks' RNG states were gathered
     assert not torch.equal(checkpoint["rng"][0]["cpu"], checkpoint["rng"][1]["cpu"])  # dropout seeded per rank
     assert make_denoiser("unet", tmp_path / "out" / "unet.pt").name == "unet"
+
+
+def test_training_in_chunks_equals_one_run(tmp_path):
+    """--stop-after ends an invocation early with weights and record; resuming finishes the same schedule exactly."""
+    whole = run_training(tmp_path / "whole", epochs=3)
+    first = run_training(tmp_path / "chunks", epochs=3, stop_after=1)
+    assert first.epochs_run == 1 and (tmp_path / "chunks" / "clear-ir.json").is_file()
+    rest = run_training(tmp_path / "chunks", epochs=3, resume=True)
+    assert rest.epochs_run == 3 and rest.sha256 == whole.sha256
