@@ -10,7 +10,6 @@ from pathlib import Path
 
 from datasets.bag_reader import Recording, RecordingSummary, open_recording
 
-HELP = "describe a RealSense bag: layout, topics and rates, resolution, duration, emitter mode, ground truth"
 
 
 def add_topic_flags(parser: argparse.ArgumentParser) -> None:

@@ -25,7 +25,6 @@ from denoise.base import MULTIPLE, Denoiser
 from denoise.onnx_runtime import BACKENDS
 from denoise.registry import DENOISERS, make_denoiser
 
-HELP = "denoise IR frames: a bag (adds a denoised IR1 topic beside the raw one), a PNG/JPEG image or a folder of them"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 DENOISED_TOPIC = "image_denoised"
 _FPS_PROBE_FRAMES = 8

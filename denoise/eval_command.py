@@ -37,7 +37,6 @@ from denoise.onnx_runtime import BACKENDS, OnnxModel
 from denoise.registry import make_denoiser
 from denoise.weights import MODELS, default_weights_path
 
-HELP = "score every denoiser on the reserved test scenes (PSNR/SSIM, dot residual, ArUco, latency) and real IR frames"
 METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "zero-dce")
 LIGHTS = ("well-lit", "ll", "ell")
 FLAT = "flat grey"  # reference row: the mean of the target everywhere, what an output unrelated to it fits to

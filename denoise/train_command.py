@@ -19,7 +19,6 @@ from denoise.train import TrainConfig, train
 from denoise.train_data import Sequence, split_by_sequence
 from denoise.weights import MODELS
 
-HELP = "train a denoiser (clear-ir, unet, zero-dce) on recordings; resumable, torchrun-ready"
 VAL_FRACTION = 0.1
 
 

@@ -21,7 +21,6 @@ from datasets.errors import InputError
 from frontend.superpoint import SuperPointNet, load_superpoint_state, resolve_device
 from frontend.train import STAGES, LabelledImage, TrainConfig, file_sha256, pseudo_label, train
 
-HELP = "train the SuperPoint-style keypoint network (synthetic shapes, homographic adaptation, descriptors)"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm", ".bmp", ".tif", ".tiff")
 
 

@@ -1,8 +1,8 @@
 """The `slam` command line: one entry point, subcommands registered from each room.
 
-Each subcommand module exposes `HELP` (one line), `configure(parser)` and `run(args) -> int`. Only the chosen
-subcommand's module is imported, so `slam --help` stays fast and one room's heavy imports (torch) or breakage does
-not take the other commands down.
+Each subcommand module exposes `configure(parser)` and `run(args) -> int`; its one-line help lives in COMMANDS below.
+Only the chosen subcommand's module is imported, so `slam --help` stays fast and one room's heavy imports (torch) or
+breakage does not take the other commands down.
 """
 from __future__ import annotations
 

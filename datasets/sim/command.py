@@ -31,7 +31,6 @@ from datasets.sim.trajectories import SEQUENCES, RobotMotion, decimate, make_tra
 from datasets.sim.truth import FrameTruth, MarkerInView, TruthWriter
 from datasets.trajectory import Trajectory, write_tum
 
-HELP = "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag with ground truth"
 T0 = 1_700_000_000.0  # first timestamp (s): recordings carry wall-clock stamps
 PREVIEW_ROWS = 4
 
