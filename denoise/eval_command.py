@@ -36,6 +36,7 @@ from denoise.evaluation import (DOT_RESIDUAL_THRESHOLD, MARKER_CORNER_TOLERANCE_
 from denoise.onnx_runtime import BACKENDS, OnnxModel
 from denoise.registry import make_denoiser
 from denoise.weights import MODELS, default_weights_path
+from slam.cli import option_words
 
 METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "zero-dce")
 LIGHTS = ("well-lit", "ll", "ell")
@@ -514,18 +515,7 @@ def run(args: argparse.Namespace) -> int:
 
 def command_line(args: argparse.Namespace) -> str:
     """The command that reproduces this run, every option spelled out."""
-    words = ["slam", "eval-denoise"]
-    for key, value in vars(args).items():
-        if key == "command" or key.startswith("_") or value is None or value is False or value == []:
-            continue
-        flag = "--" + key.replace("_", "-")
-        if value is True:
-            words.append(flag)
-        elif isinstance(value, list):
-            words += [flag, *map(str, value)]
-        else:
-            words += [flag, str(value)]
-    return shlex.join(words)
+    return shlex.join(["slam", "eval-denoise", *option_words(args)])
 
 
 def measure_latency_at_640(methods: dict[str, Denoiser], frame: EvalFrame, rounds: int) -> dict[str, Latency]:

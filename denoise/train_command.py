@@ -18,6 +18,7 @@ from denoise.perceptual import DEFAULT_EXTRACTOR, FEATURE_EXTRACTORS
 from denoise.train import TrainConfig, train
 from denoise.train_data import Sequence, split_by_sequence
 from denoise.weights import MODELS
+from slam.cli import option_words
 
 VAL_FRACTION = 0.1
 
@@ -69,17 +70,7 @@ def command_line(args: argparse.Namespace) -> str:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     words = (["torchrun", f"--nproc_per_node={os.environ.get('LOCAL_WORLD_SIZE', world)}", "-m", "slam.cli"]
              if world > 1 else ["slam"])
-    words += ["train-denoiser", *args.inputs]
-    for key, value in sorted(vars(args).items()):
-        if key in ("inputs", "command") or key.startswith("_") or value is None or value is False:
-            continue
-        flag = "--" + key.replace("_", "-")
-        if value is True:
-            words.append(flag)
-        elif isinstance(value, list):
-            words += [flag, *map(str, value)]
-        else:
-            words += [flag, str(value)]
+    words += ["train-denoiser", *args.inputs, *option_words(args, skip=("inputs",))]
     return shlex.join(words)
 
 

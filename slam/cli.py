@@ -36,6 +36,22 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def option_words(args: argparse.Namespace, skip: tuple[str, ...] = ()) -> list[str]:
+    """Every option of a parsed command spelled out as flags (for the record of how an output was made)."""
+    words: list[str] = []
+    for key, value in sorted(vars(args).items()):
+        if key in skip or key == "command" or key.startswith("_") or value is None or value is False or value == []:
+            continue
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            words.append(flag)
+        elif isinstance(value, list):
+            words += [flag, *map(str, value)]
+        else:
+            words += [flag, str(value)]
+    return words
+
+
 def _chosen(argv: list[str]) -> str | None:
     return next((a for a in argv if not a.startswith("-")), None)
 
