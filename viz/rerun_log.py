@@ -1,6 +1,7 @@
 """rerun recording of a SLAM run: images with keypoints and matches, camera, trajectories, map, loops, latencies.
 
-Everything is logged on the `frame` sequence timeline (and `time` in seconds) so the viewer scrubs frame by frame.
+Everything is logged on the `frame` sequence timeline (and `time`, seconds since the first logged frame) so the
+viewer scrubs frame by frame.
 The recording streams to a temporary file that becomes FILE.rrd on close, so a crash never leaves a torn file while
 an interrupted run (closed in a `finally`) keeps what it logged.
 """
@@ -48,10 +49,13 @@ class RunLogger:
         self.rec.send_blueprint(blueprint())
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self._positions: list[np.ndarray] = []
+        self._t0: float | None = None
 
     def _time(self, index: int, t: float) -> None:
+        if self._t0 is None:
+            self._t0 = float(t)
         self.rec.set_time("frame", sequence=index)
-        self.rec.set_time("time", duration=float(t))
+        self.rec.set_time("time", duration=float(t) - self._t0)
 
     def log_ground_truth(self, traj: Trajectory) -> None:
         self.rec.log("world/ground_truth", rr.LineStrips3D([traj.positions], colors=[(80, 200, 80)]), static=True)
