@@ -1,0 +1,38 @@
+"""What ships is what was trained: every weights/vocabulary file matches the sha256 recorded beside it and loads offline."""
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from datasets.errors import InputError
+from denoise.registry import make_denoiser
+from denoise.weights import default_weights_path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("name", ["clear-ir", "unet"])
+def test_shipped_denoiser_matches_its_record_and_runs(name, tmp_path):
+    path = default_weights_path(name)
+    record = json.loads(path.with_suffix(".json").read_text())
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == record["sha256"]
+    assert record["seed"] == 0 and "slam train-denoiser" in record["command"]
+    assert not set(record["train_sequences"]) & set(record["val_sequences"])
+    assert not any(s.startswith("test-") for s in record["train_sequences"] + record["val_sequences"])
+    out = make_denoiser(name)(np.zeros((48, 64), np.uint8))
+    assert out.shape == (48, 64) and out.dtype == np.uint8
+    corrupt = tmp_path / f"{name}.pt"
+    corrupt.write_bytes(path.read_bytes()[: 1000])
+    with pytest.raises(InputError, match=str(corrupt)):
+        make_denoiser(name, weights=corrupt)
+
+
+def test_shipped_vocabulary_matches_its_checksum():
+    from slam.vocabulary import Vocabulary
+
+    path = ROOT / "slam" / "vocabularies" / "orb.npz"
+    voc = Vocabulary.load(path)  # verifies orb.npz.sha256
+    assert voc.k == 1000 and voc.binary
+    assert json.loads(path.with_suffix(".json").read_text())["seed"] == 0
