@@ -9,14 +9,7 @@ import pytest
 
 from datasets.camera import Camera, Rig
 from datasets.frame import Frame
-
-
-def _rotation(rx: float, ry: float, rz: float) -> np.ndarray:
-    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
-    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
+from datasets.sim.rig import rotation_rpy
 
 
 @pytest.fixture
@@ -25,7 +18,7 @@ def bag_rig() -> Rig:
     ir1 = Camera(64, 48, 38.7, 38.9, 32.3, 23.7)
     color = Camera(64, 48, 40.1, 40.2, 31.5, 24.5, "plumb_bob", (0.1, -0.05, 0.001, 0.002, 0.01))
     T_ir1_color = np.eye(4)
-    T_ir1_color[:3, :3] = _rotation(0.01, -0.02, 0.03)
+    T_ir1_color[:3, :3] = rotation_rpy(0.01, -0.02, 0.03)
     T_ir1_color[:3, 3] = (0.059, 0.001, -0.002)
     T_ir1_ir2 = np.eye(4)
     T_ir1_ir2[:3, 3] = (0.095, 0.0, 0.0)

@@ -38,7 +38,8 @@ class StereoDepth:
     texture_window_px: int = 7
 
 
-def _rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) · Ry(pitch) · Rx(roll), radians."""
     cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
@@ -96,7 +97,7 @@ def d455_rig(scale: float = 1.0) -> SimRig:
     return SimRig(
         ir1=ir, ir2=ir, color=color,
         T_ir1_ir2=transform(np.eye(3), [0.095, 0.0, 0.0]),
-        T_ir1_color=transform(_rotation_rpy(0.0021, -0.0013, 0.0017), [0.059, 0.0002, 0.0003]),
+        T_ir1_color=transform(rotation_rpy(0.0021, -0.0013, 0.0017), [0.059, 0.0002, 0.0003]),
         T_ir1_projector=transform(np.eye(3), [0.0475, 0.0, 0.0]),
         ir_sensor=ir_sensor, color_sensor=color_sensor,
     )
