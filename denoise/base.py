@@ -18,6 +18,7 @@ from torch.nn import functional as F
 
 from datasets.errors import InputError
 from datasets.frame import Frame
+from denoise.exposure import exposure_gain
 
 MULTIPLE = 8
 
@@ -79,8 +80,10 @@ class Identity(Denoiser):
 class TorchDenoiser(Denoiser):
     """Runs an image-to-image network (B,C,H,W) in [0, 1] → (B,1,H,W) in [0, 1] on one frame."""
 
-    def __init__(self, name: str, model: nn.Module, device: str = "cpu", input_stream: str = "ir"):
+    def __init__(self, name: str, model: nn.Module, device: str = "cpu", input_stream: str = "ir",
+                 exposure_mean: float | None = None):
         self.name = name
+        self.exposure_mean = exposure_mean  # the input normalisation the network was trained with
         self.input_stream = input_stream
         self.in_channels = 3 if input_stream == "color" else 1
         self.device = torch.device(device)
@@ -91,8 +94,11 @@ class TorchDenoiser(Denoiser):
             image = to_grey(image)[..., None]
         elif image.ndim == 2:
             image = np.repeat(image[..., None], 3, axis=2)
-        x = torch.from_numpy(np.ascontiguousarray(image)).to(self.device)
-        return x.permute(2, 0, 1)[None].float().div_(255.0)
+        image = np.require(image, requirements=["C", "W"])  # bag frames are read-only: torch wants a writable array
+        x = torch.from_numpy(image).to(self.device)
+        gain = exposure_gain(image, self.exposure_mean)
+        x = x.permute(2, 0, 1)[None].float().div_(255.0)
+        return x.mul_(gain).clamp_(0.0, 1.0) if gain != 1.0 else x
 
     @torch.inference_mode()
     def _denoise(self, image: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import io
 import json
 import os
@@ -35,7 +36,7 @@ from denoise.augment import AugmentConfig
 from denoise.loss import DenoiseLoss, DenoiseLossConfig
 from denoise.loss_curve import write_loss_curve
 from denoise.train_data import CropDataset, Sequence, load_sources
-from denoise.weights import MODELS, build_model, read_torch_file, save_weights
+from denoise.weights import MODELS, build_model, load_weights, read_torch_file, save_weights
 from denoise.zero_dce import ZeroReferenceLoss
 
 PAIRED_MODELS = ("clear-ir", "unet")
@@ -60,6 +61,8 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     resume: bool = False
+    exposure_mean: float | None = 0.35  # clear-ir/unet input normalisation (denoise.exposure); None: off
+    init_weights: str | None = None  # start from these weights (fine-tuning) with a fresh optimiser and schedule
     stop_after: int | None = None  # end this invocation after this many epochs in all (the schedule still spans
     # `epochs`): CPU training in chunks, continued later with resume
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -198,9 +201,16 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         torch.backends.cudnn.deterministic = True
         torch.backends.cudnn.benchmark = False
     paired = config.model in PAIRED_MODELS
-    train_set = CropDataset([s for q in train_sequences for s in load_sources(q, paired, config.every)],
+    net = (load_weights(config.init_weights, config.model) if config.init_weights and not config.resume
+           else build_model(config.model))
+    exposure = None
+    if paired:  # the input normalisation is part of the model's contract: saved in its config, used at inference
+        net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean)
+        exposure = config.exposure_mean
+    net = net.to(ctx.device)
+    train_set = CropDataset([s for q in train_sequences for s in load_sources(q, paired, config.every, exposure)],
                             config.crop, config.seed, config.augment, config.crops_per_frame)
-    val_set = CropDataset([s for q in val_sequences for s in load_sources(q, paired, config.every)],
+    val_set = CropDataset([s for q in val_sequences for s in load_sources(q, paired, config.every, exposure)],
                           config.crop, config.seed, None, config.crops_per_frame)
     sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
     loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)
@@ -210,7 +220,6 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         raise InputError(f"{len(train_set)} training crops make no batch of {config.batch_size} per process: "
                          "lower --batch-size or raise --crops-per-frame")
 
-    net = build_model(config.model).to(ctx.device)
     model = DistributedDataParallel(net) if ctx.world > 1 else net
     objective = _Objective(config.model, config.loss).to(ctx.device)
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
@@ -277,6 +286,8 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         record = {
             "model": config.model, "weights": weights_path.name, "sha256": state["sha256"], "seed": config.seed,
             "command": command if command is not None else " ".join(sys.argv), "world_size": ctx.world,
+            "init_weights_sha256": (hashlib.sha256(Path(config.init_weights).read_bytes()).hexdigest()
+                                    if config.init_weights else None),
             "best_epoch": state["best_epoch"], "best_val_loss": state["best_val"], "epochs_run": state["epoch"],
             "train_sequences": [s.name for s in train_sequences], "val_sequences": [s.name for s in val_sequences],
             "config": dataclasses.asdict(config), "torch": torch.__version__,

@@ -45,10 +45,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="feature extractor of the perceptual loss")
     parser.add_argument("--perceptual-weights", default=None, metavar="FILE",
                         help="weights of the extractor (a torchvision vgg19 state dict for vgg19)")
+    parser.add_argument("--exposure-mean", type=_exposure, default=d.exposure_mean, metavar="M",
+                        help="clear-ir/unet: scale each input frame to mean intensity M in [0, 1] first, as at "
+                             "inference ('off' for none)")
+    parser.add_argument("--init-weights", default=None, metavar="FILE",
+                        help="fine-tune: start from these weights of the same model (e.g. the shipped file) with a "
+                             "fresh optimiser and learning-rate schedule")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
                         help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
                              "the learning-rate schedule still spans --epochs, and --resume continues later")
+
+
+def _exposure(text: str) -> float | None:
+    if text == "off":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a mean in (0, 1) or 'off', got {text!r}") from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a mean in (0, 1) or 'off', got {text!r}")
+    return value
 
 
 def _sequence(item: TrainingInput) -> Sequence:
@@ -71,6 +89,8 @@ def command_line(args: argparse.Namespace) -> str:
     words = (["torchrun", f"--nproc_per_node={os.environ.get('LOCAL_WORLD_SIZE', world)}", "-m", "slam.cli"]
              if world > 1 else ["slam"])
     words += ["train-denoiser", *args.inputs, *option_words(args, skip=("inputs",))]
+    if args.exposure_mean is None:
+        words += ["--exposure-mean", "off"]  # None is not the default here: spell it out
     return shlex.join(words)
 
 
@@ -95,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
     config = TrainConfig(
         model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
         crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
-        device=args.device, resume=args.resume, stop_after=args.stop_after,
+        device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
+        stop_after=args.stop_after,
         loss=DenoiseLossConfig(perceptual_extractor=args.perceptual, perceptual_weights=args.perceptual_weights),
     )
     result = train(config, [sequences[n] for n in train_names], [sequences[n] for n in val_names], command_line(args))

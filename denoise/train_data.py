@@ -19,6 +19,7 @@ from datasets.errors import InputError
 from datasets.frame import Frame
 from datasets.pairs import pairs_from_frames
 from denoise.augment import AugmentConfig, crop_transform, warp_crop, warp_mask
+from denoise.exposure import exposure_gain
 
 MIN_VALID_FRACTION = 0.3  # a crop is redrawn (a few times) while less of it has a target
 REDRAWS = 5
@@ -36,11 +37,12 @@ class Sequence:
 @dataclass
 class CropSource:
     """One frame's images to crop from: input (H×W grey or H×W×3 RGB uint8) and, for paired training, the target
-    (H×W uint8) and its validity mask (H×W bool)."""
+    (H×W uint8) and its validity mask (H×W bool); `gain` scales the input (the exposure normalisation of its frame)."""
 
     input: np.ndarray
     target: np.ndarray | None = None
     mask: np.ndarray | None = None
+    gain: float = 1.0
 
 
 def split_by_sequence(names: list[str], val_fraction: float, seed: int) -> tuple[list[str], list[str]]:
@@ -54,11 +56,14 @@ def split_by_sequence(names: list[str], val_fraction: float, seed: int) -> tuple
     return sorted(order[n_val:].tolist()), sorted(order[:n_val].tolist())
 
 
-def load_sources(sequence: Sequence, paired: bool, every: int = 1) -> list[CropSource]:
+def load_sources(sequence: Sequence, paired: bool, every: int = 1,
+                 exposure_mean: float | None = None) -> list[CropSource]:
     """Crop sources of one sequence: training pairs (IR1 input, warped colour target, mask) when `paired`, else
-    the colour frames alone (the zero-reference training of Zero-DCE)."""
+    the colour frames alone (the zero-reference training of Zero-DCE). `exposure_mean`: the model's input
+    normalisation, whose gain is taken over each whole frame (denoise.exposure)."""
     if paired:
-        sources = [CropSource(p.ir, p.target, p.mask) for p in pairs_from_frames(sequence.frames(), sequence.rig, every)]
+        sources = [CropSource(p.ir, p.target, p.mask, exposure_gain(p.ir, exposure_mean))
+                   for p in pairs_from_frames(sequence.frames(), sequence.rig, every)]
     else:
         colour = [f.color for f in sequence.frames() if f.color is not None]
         sources = [CropSource(c) for c in colour[::every]]
@@ -103,7 +108,7 @@ class CropDataset(Dataset):
         target = (warp_crop(source.target, affine, self.crop).astype(np.float32)[None] / 255.0
                   if source.target is not None else np.zeros((1, self.crop, self.crop), np.float32))
         return {
-            "input": torch.from_numpy(np.clip(image * gain, 0.0, 1.0)),
+            "input": torch.from_numpy(np.clip(image * (gain * source.gain), 0.0, 1.0)),
             "target": torch.from_numpy(np.clip(target * gain, 0.0, 1.0)),
             "mask": torch.from_numpy(mask[None].astype(np.float32)),
         }

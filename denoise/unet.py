@@ -18,6 +18,8 @@ class UNetConfig:
     widths: tuple[int, ...] = (32, 64, 128)
     dropout: float = 0.2
     head_hidden: int = 16
+    exposure_mean: float | None = None  # input frames are scaled to this mean first (denoise.exposure); None: off,
+    # as in weights files from before it existed (training sets it: TrainConfig.exposure_mean)
 
 
 class UNet(nn.Module):

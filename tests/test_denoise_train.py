@@ -132,6 +132,19 @@ def test_resume_continues_exactly(tmp_path, monkeypatch):
         run_training(tmp_path / "fresh", resume=True)
 
 
+def test_fine_tuning_starts_from_the_given_weights(tmp_path):
+    from denoise.weights import load_weights
+
+    base = run_training(tmp_path / "base", seed=3)
+    # lr 0: the fine-tuned weights are the starting weights, so they must be base's, not a fresh initialisation
+    tuned = run_training(tmp_path / "tuned", seed=4, lr=0.0, min_lr=0.0, init_weights=str(base.weights))
+    fresh = run_training(tmp_path / "fresh", seed=4, lr=0.0, min_lr=0.0)
+    a, b, c = (load_weights(r.weights, "clear-ir").state_dict() for r in (base, tuned, fresh))
+    assert all(torch.equal(a[k], b[k]) for k in a) and not all(torch.equal(a[k], c[k]) for k in a)
+    with pytest.raises(InputError, match="missing.pt"):
+        run_training(tmp_path / "bad", init_weights=str(tmp_path / "missing.pt"))
+
+
 def test_early_stopping_on_a_flat_validation_loss(tmp_path):
     result = run_training(tmp_path, epochs=6, patience=2, lr=0.0, min_lr=0.0)
     assert result.epochs_run == 3 and result.best_epoch == 1
@@ -181,7 +194,11 @@ def test_train_denoiser_command(tmp_path, fake_reader):
     assert sorted(record["train_sequences"] + record["val_sequences"]) == ["east", "north", "south"]
     assert len(record["val_sequences"]) == 1
     assert record["command"].startswith("slam train-denoiser ") and "--model unet" in record["command"]
-    assert make_denoiser("unet", tmp_path / "out" / "unet.pt").name == "unet"
+    assert make_denoiser("unet", tmp_path / "out" / "unet.pt").exposure_mean == 0.35
+    assert train_command.run(command_args(bags, tmp_path / "off", "--model", "unet", "--exposure-mean", "off")) == 0
+    record = json.loads((tmp_path / "off" / "unet.json").read_text())
+    assert "--exposure-mean off" in record["command"]  # the recorded command reproduces the run
+    assert make_denoiser("unet", tmp_path / "off" / "unet.pt").exposure_mean is None
     with pytest.raises(InputError, match="missing.bag"):
         train_command.run(command_args([tmp_path / "missing.bag", bags[0]], tmp_path / "out2"))
     with pytest.raises(InputError, match="vgg.pth"):

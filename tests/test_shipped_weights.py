@@ -8,16 +8,22 @@ import pytest
 
 from datasets.errors import InputError
 from denoise.registry import make_denoiser
-from denoise.weights import default_weights_path
+from denoise.weights import MODELS, WEIGHTS_DIR, default_weights_path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("name", ["clear-ir", "unet"])
+def test_every_learned_denoiser_ships_weights():
+    assert {p.stem for p in WEIGHTS_DIR.glob("*.pt")} == set(MODELS)
+    assert {p.stem for p in WEIGHTS_DIR.glob("*.json")} == set(MODELS)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
 def test_shipped_denoiser_matches_its_record_and_runs(name, tmp_path):
     path = default_weights_path(name)
     record = json.loads(path.with_suffix(".json").read_text())
     assert hashlib.sha256(path.read_bytes()).hexdigest() == record["sha256"]
+    assert record["model"] == name and record["weights"] == path.name
     assert record["seed"] == 0 and "slam train-denoiser" in record["command"]
     assert not set(record["train_sequences"]) & set(record["val_sequences"])
     assert not any(s.startswith("test-") for s in record["train_sequences"] + record["val_sequences"])
@@ -36,3 +42,14 @@ def test_shipped_vocabulary_matches_its_checksum():
     voc = Vocabulary.load(path)  # verifies orb.npz.sha256
     assert voc.k == 1000 and voc.binary
     assert json.loads(path.with_suffix(".json").read_text())["seed"] == 0
+
+
+def test_shipped_zero_dce_brightens_a_dark_frame_without_blowing_it_out():
+    rng = np.random.default_rng(0)
+    scene = np.full((64, 96, 3), 40.0)
+    scene[24:40, 40:56] = 10.0  # a dark object on a dim wall
+    dark = np.clip(scene + rng.normal(0, 2, scene.shape), 0, 255).astype(np.uint8)
+    out = make_denoiser("zero-dce")(dark).astype(float)
+    assert out.mean() > 2.5 * dark.mean()  # an untrained DCE-Net leaves the level about where it was
+    assert (out >= 250).mean() < 0.01
+    assert out[24:40, 40:56].mean() < out[:16].mean()  # the object stays darker than the wall
