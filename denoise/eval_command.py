@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import platform
 import shlex
 import sys
@@ -37,6 +36,7 @@ from denoise.onnx_runtime import BACKENDS, OnnxModel
 from denoise.registry import make_denoiser
 from denoise.weights import MODELS, default_weights_path
 from slam.cli import option_words
+from viz.report_format import fmt, json_safe, table
 
 METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "zero-dce")
 LIGHTS = ("well-lit", "ll", "ell")
@@ -107,14 +107,19 @@ class EvalSource:
     scenes: list[str] = field(default_factory=list)
 
 
-def _poses(scene, seed: int, n: int) -> list[tuple[int, np.ndarray]]:
-    """n (frame seed, T_world_ir1) along the scene's FB and SQ1 paths, drawn from a seed of the scene's own, so every
-    lighting sees the same poses."""
+def scene_paths(scene, seed: int) -> tuple[np.random.Generator, list]:
+    """The scene's FB and SQ1 paths and an RNG seeded by the scene's own name, to draw evaluation poses from: every
+    lighting, and every benchmark, sees the same poses."""
     from datasets.sim.trajectories import make_trajectory
 
     rng = np.random.default_rng([seed, zlib.crc32(scene.name.encode())])
-    paths = [make_trajectory(s, scene.drive_area.centre, scene.drive_area.half_side, scene.fb_target, seed=seed)
-             for s in TRAJECTORIES]
+    return rng, [make_trajectory(s, scene.drive_area.centre, scene.drive_area.half_side, scene.fb_target, seed=seed)
+                 for s in TRAJECTORIES]
+
+
+def _poses(scene, seed: int, n: int) -> list[tuple[int, np.ndarray]]:
+    """n (frame seed, T_world_ir1) along the scene's FB and SQ1 paths."""
+    rng, paths = scene_paths(scene, seed)
     out = []
     for k in range(n):
         traj = paths[k % len(paths)]
@@ -284,16 +289,6 @@ class Cell:
         return out
 
 
-def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 # --------------------------------------------------------------------------------------------- contact sheets
 def _tile(image: np.ndarray, label: str) -> np.ndarray:
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
@@ -345,25 +340,13 @@ def evaluate_real(folder: Path, methods: dict[str, Denoiser]) -> tuple[dict, byt
 
 
 # ------------------------------------------------------------------------------------------------- the report
-def _fmt(value: float | None, digits: int = 2) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    if isinstance(value, float) and math.isinf(value):
-        return "inf"
-    return f"{value:.{digits}f}"
-
-
-def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header), *("| " + " | ".join(r) + " |" for r in rows)]
-
-
 def render_markdown(result: dict) -> str:
     sim, lights = result["sim"], result["sim"]["lights"]
     names = list(sim["results"])
     cell = sim["results"]
     lines = ["# Denoiser evaluation", "", f"`{result['command']}`", "",
              f"{result['machine']}; {result['threads']} thread(s) for every method.", "", "## Methods", ""]
-    lines += _table(["method", "input", "weights", "inference"],
+    lines += table(["method", "input", "weights", "inference"],
                     [[n, m["input_stream"], m["weights"] or "-", m["backend"]] for n, m in result["methods"].items()])
     if result["skipped"]:
         lines += ["", "Skipped:", *(f"- {n}: {why}" for n, why in result["skipped"].items())]
@@ -380,27 +363,27 @@ def render_markdown(result: dict) -> str:
                 for n in names]
 
     lines += ["### PSNR (dB) / SSIM after a per-image least-squares gain + offset fit", ""]
-    lines += _table(header, rows(lambda c: f"{_fmt(c['psnr_fitted'])} / {_fmt(c['ssim_fitted'], 3)}"))
+    lines += table(header, rows(lambda c: f"{fmt(c['psnr_fitted'])} / {fmt(c['ssim_fitted'], 3)}"))
     lines += ["", "### PSNR (dB) / SSIM as output (no fit)", ""]
-    lines += _table(header, rows(lambda c: f"{_fmt(c['psnr'])} / {_fmt(c['ssim'], 3)}"))
-    lines += ["", f"### Dot residual on the dot pixels (and off them)", "",
+    lines += table(header, rows(lambda c: f"{fmt(c['psnr'])} / {fmt(c['ssim'], 3)}"))
+    lines += ["", "### Dot residual on the dot pixels (and off them)", "",
               "Share of the simulator's dot-mask pixels where the output, brought to the clean target's mean and "
               "contrast, stands out of its 9×9 neighbourhood (white top-hat) by more than the target does plus "
               f"{DOT_RESIDUAL_THRESHOLD:g} grey levels; in brackets the same share over the other pixels (noise "
               "and artefacts that look like dots). 0 = no dot survives.", ""]
-    lines += _table(header, rows(lambda c: f"{_fmt(c['dot_residual'])} ({_fmt(c['dot_residual_off'])})"))
+    lines += table(header, rows(lambda c: f"{fmt(c['dot_residual'])} ({fmt(c['dot_residual_off'])})"))
     lines += ["", "### ArUco (DICT_4X4_50): correct / missed / false positives, of the markers in view", "",
               f"Correct: the id of a marker in view, every corner within {MARKER_CORNER_TOLERANCE_PX:g} px. Rendered "
               "sets ignore detections of markers inside the image that the simulator does not count as in view "
               "(too small, oblique or partly hidden); with --sim folders those count as false positives.", ""]
-    lines += _table(header, rows(lambda c: f"{c['markers']['correct']} / {c['markers']['missed']} / "
+    lines += table(header, rows(lambda c: f"{c['markers']['correct']} / {c['markers']['missed']} / "
                                            f"{c['markers']['false_positives']} of {c['markers']['in_view']}"))
     lat = result["latency"]
     lines += ["", f"## Latency per {LATENCY_SIZE[0]}×{LATENCY_SIZE[1]} frame", "",
               f"Wall time in one process, {result['threads']} thread(s), after warm-up, rounds alternating between "
               "methods (a shared machine's load is in these figures).", ""]
-    lines += _table(["method", "mean ms", "std ms", "median ms", "rounds"],
-                    [[n, _fmt(v["mean_ms"], 1), _fmt(v["std_ms"], 1), _fmt(v["median_ms"], 1), str(v["rounds"])]
+    lines += table(["method", "mean ms", "std ms", "median ms", "rounds"],
+                    [[n, fmt(v["mean_ms"], 1), fmt(v["std_ms"], 1), fmt(v["median_ms"], 1), str(v["rounds"])]
                      for n, v in lat.items()])
     real = result["realir"]
     lines += ["", f"## Real office frames ({real['folder']})", ""]
@@ -414,12 +397,12 @@ def render_markdown(result: dict) -> str:
                   "fit onto it. All methods take the IR frame here (there is no colour frame of this view). Contact "
                   "sheet: realir_sheet.png.", ""]
         frames = real["frames"]
-        lines += _table(["method", *(f"{k.removeprefix('office_ir_')} residual, PSNR/SSIM" for k in frames)],
-                        [[n, *(f"{_fmt(f['methods'][n]['dot_residual'])}, {_fmt(f['methods'][n]['psnr_fitted'], 1)}"
-                               f"/{_fmt(f['methods'][n]['ssim_fitted'], 3)}" for f in frames.values())]
+        lines += table(["method", *(f"{k.removeprefix('office_ir_')} residual, PSNR/SSIM" for k in frames)],
+                        [[n, *(f"{fmt(f['methods'][n]['dot_residual'])}, {fmt(f['methods'][n]['psnr_fitted'], 1)}"
+                               f"/{fmt(f['methods'][n]['ssim_fitted'], 3)}" for f in frames.values())]
                          for n in next(iter(frames.values()))["methods"]])
         lines += ["", "Registration: " + "; ".join(
-            f"{k.removeprefix('office_ir_')}: correlation {_fmt(f['alignment_ncc'], 3)}, {f['dot_pixels']} dot "
+            f"{k.removeprefix('office_ir_')}: correlation {fmt(f['alignment_ncc'], 3)}, {f['dot_pixels']} dot "
             f"pixels, {100 * f['valid_share']:.0f}% of the frame scored" for k, f in frames.items()) + "."]
     return "\n".join(lines) + "\n"
 
@@ -503,7 +486,7 @@ def run(args: argparse.Namespace) -> int:
     }
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "results.json", json.dumps(_json_safe(result), indent=2) + "\n")
+    atomic_write_text(out / "results.json", json.dumps(json_safe(result), indent=2) + "\n")
     atomic_write_text(out / "report.md", render_markdown(result))
     atomic_write_bytes(out / "sim_sheet.png", _sheet(list(sheet_rows.values())))
     if real_sheet is not None:

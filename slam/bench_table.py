@@ -1,0 +1,276 @@
+"""The tables of `slam bench`: per-run records pooled over seeds into cells, written as Markdown, CSV and JSON.
+
+A cell is one (scene, sequence, light, frontend, variant) over its seeds. Failures stay visible: DNI when no seed
+initialised, "k/N DNI" when some did not, a † when the runs tracked under half of their frames, and frontends that
+could not run (no weights) as "skipped" with the reason, never as a number.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+LOST_SHARE = 0.5  # a run that tracked fewer than this share of its frames counts as lost (a failure)
+
+
+@dataclass
+class RunRecord:
+    """One planned run: what it was, whether it ran, and its report.json (None when skipped)."""
+
+    scene: str
+    seq: str
+    light: str
+    seed: int
+    frontend: str
+    variant: str  # "main" (as configured), "no-loop" (the same without loop closure) or "rgbd" (the same in RGB-D)
+    mode: str  # "mono" or "rgbd"
+    status: str  # "done" or "skipped"
+    reason: str = ""  # why it was skipped
+    run_dir: str = ""  # relative to the bench folder
+    report: dict | None = None
+
+    @property
+    def key(self) -> tuple[str, str, str, str, str, str]:
+        return self.scene, self.seq, self.light, self.frontend, self.variant, self.mode
+
+
+@dataclass
+class Cell:
+    scene: str
+    seq: str
+    light: str
+    frontend: str
+    variant: str
+    mode: str
+    status: str  # "ok", "dni" (no seed initialised), "no-ate" (initialised, too few poses to score), "skipped"
+    reason: str
+    seeds: list[int] = field(default_factory=list)
+    runs: int = 0
+    frames: int = 0  # over all seeds
+    dni_runs: int = 0
+    lost_runs: int = 0  # initialised runs that tracked under LOST_SHARE of the frames
+    ate_rmse_mean: float | None = None  # metres, over the seeds that initialised and could be scored
+    ate_rmse_std: float | None = None  # sample std over those seeds (None with one)
+    ate_percent_of_path: float | None = None  # mean of RMSE / ground-truth path length, percent
+    tracked_share: float | None = None  # mean over all seeds, DNI counting as 0
+    preprocess_ms_mean: float | None = None  # pooled over every frame of every seed
+    preprocess_ms_std: float | None = None
+    track_ms_mean: float | None = None  # the tracker's own work per frame (no networks), pooled
+    loops_accepted: int = 0
+    loops_rejected: int = 0
+
+    @property
+    def failed(self) -> bool:
+        """DNI or lost for most of the run (in every seed that ran)."""
+        return self.status == "dni" or (self.runs > 0 and self.dni_runs + self.lost_runs == self.runs)
+
+    def text(self) -> str:
+        """The Markdown table entry."""
+        if self.status == "skipped":
+            return f"skipped ({self.reason.split(':')[0]})"  # reasons read "no weights: ...", "n/a: ..."
+        if self.status == "dni":
+            return "DNI"
+        share = f"{self.tracked_share:.0%}" + ("†" if self.tracked_share < LOST_SHARE else "")
+        dni = f", {self.dni_runs}/{self.runs} DNI" if self.dni_runs else ""
+        if self.status == "no-ate":
+            return f"no ATE ({share} tracked{dni})"
+        spread = f" ± {self.ate_rmse_std:.3f}" if self.ate_rmse_std is not None else ""
+        return f"{self.ate_rmse_mean:.3f}{spread} ({share}{dni})"
+
+
+def _pool(n: np.ndarray, mean: np.ndarray, std: np.ndarray) -> tuple[float, float | None]:
+    """Mean and std of samples pooled from groups of n samples with the given means and stds (std NaN: unknown)."""
+    total = float((n * mean).sum() / n.sum())
+    var = float((n * (std**2 + mean**2)).sum() / n.sum() - total**2)
+    return total, (float(np.sqrt(max(var, 0.0))) if np.isfinite(var) else None)
+
+
+def _pooled(records: list[RunRecord], stage: str) -> tuple[float | None, float | None]:
+    """A stage's per-frame latency over several runs, from each run's mean, std and frame count."""
+    stats = [(r.report["frames"], r.report["latency_ms"][stage]) for r in records if stage in r.report["latency_ms"]]
+    if not stats:
+        return None, None
+    return _pool(np.array([n for n, _ in stats], float), np.array([st["mean"] for _, st in stats]),
+                 np.array([st.get("std", np.nan) for _, st in stats]))
+
+
+def make_cell(records: list[RunRecord]) -> Cell:
+    """Pool the seeds of one (scene, seq, light, frontend, variant)."""
+    first = records[0]
+    cell = Cell(*first.key, status="skipped", reason=first.reason, seeds=sorted(r.seed for r in records))
+    done = [r for r in records if r.status == "done"]
+    if not done:
+        return cell
+    reports = [r.report for r in done]
+    cell.runs = len(done)
+    cell.frames = sum(rep["frames"] for rep in reports)
+    cell.dni_runs = sum(rep["dni"] for rep in reports)
+    cell.lost_runs = sum(not rep["dni"] and rep["tracked_share"] < LOST_SHARE for rep in reports)
+    cell.tracked_share = float(np.mean([rep["tracked_share"] for rep in reports]))
+    cell.loops_accepted = sum(rep["loops_accepted"] for rep in reports)
+    cell.loops_rejected = sum(rep["loops_rejected"] for rep in reports)
+    cell.preprocess_ms_mean, cell.preprocess_ms_std = _pooled(done, "preprocess")
+    cell.track_ms_mean, _ = _pooled([r for r in done if not r.report["dni"]], "track_total")
+    scored = [rep["accuracy"] for rep in reports if not rep["dni"] and rep["accuracy"] is not None]
+    if cell.dni_runs == cell.runs:
+        cell.status, cell.reason = "dni", "did not initialise"
+    elif not scored:
+        cell.status, cell.reason = "no-ate", "initialised but fewer than 3 poses matched the ground truth"
+    else:
+        rmse = np.array([a["ate_rmse"] for a in scored])
+        cell.status, cell.reason = "ok", ""
+        cell.ate_rmse_mean = float(rmse.mean())
+        cell.ate_rmse_std = float(rmse.std(ddof=1)) if len(rmse) > 1 else None
+        cell.ate_percent_of_path = float(np.mean([100 * a["ate_rmse"] / a["path_length"] for a in scored]))
+    return cell
+
+
+def make_cells(records: list[RunRecord]) -> list[Cell]:
+    groups: dict[tuple, list[RunRecord]] = {}
+    for r in records:
+        groups.setdefault(r.key, []).append(r)
+    return [make_cell(g) for g in groups.values()]
+
+
+@dataclass
+class Target:
+    """One of issue 5's targets, checked on this bench's cells."""
+
+    claim: str
+    verdict: str  # "met", "not met" or "not measured"
+    detail: str
+
+
+def _verdict(checks: list[bool]) -> str:
+    return "not measured" if not checks else ("met" if all(checks) else "not met")
+
+
+def targets(cells: list[Cell], ablation_frontend: str) -> list[Target]:
+    ran = [c for c in cells if c.status != "skipped"]
+    main = [c for c in ran if c.variant == "main"]
+
+    def at(pred) -> list[Cell]:
+        return [c for c in main if pred(c)]
+
+    def where(cs: list[Cell]) -> str:
+        return ", ".join(f"{c.scene} {c.seq.upper()} {c.light.upper()}" for c in cs) or "none"
+
+    raw = at(lambda c: c.frontend == "raw-ir" and c.light == "ell")
+    rgb = at(lambda c: c.frontend in ("rgb", "clahe", "retinex", "zero-dce") and c.light == "ell")
+    clear = at(lambda c: c.frontend == "clear-ir")
+    rgb_tracks = ", ".join(f"{c.frontend} {c.scene} {c.seq.upper()}" for c in rgb if not c.failed) or "none"
+    out = [
+        Target("raw IR fails (DNI or lost) on every ELL sequence", _verdict([c.failed for c in raw]),
+               f"tracks on: {where([c for c in raw if not c.failed])}" if raw else "no raw-ir ELL run"),
+        Target("RGB frontends fail at ELL", _verdict([c.failed for c in rgb]),
+               f"tracks on: {rgb_tracks}" if rgb else "no RGB-frontend ELL run"),
+        Target("CLEAR-IR initialises and tracks on every sequence", _verdict([not c.failed for c in clear]),
+               f"fails on: {where([c for c in clear if c.failed])}" if clear else "no clear-ir run"),
+    ]
+    pairs = []
+    for c in ran:
+        if c.variant == "no-loop" and c.frontend == ablation_frontend and c.seq == "sq2":
+            on = next((m for m in main if (m.scene, m.seq, m.light, m.frontend, m.mode)
+                       == (c.scene, c.seq, c.light, c.frontend, c.mode)), None)
+            if on is not None and on.status == "ok" and c.status == "ok":
+                pairs.append((on, c))
+    out.append(Target(f"loop closure lowers SQ2's RMSE against --no-loop ({ablation_frontend})",
+                      _verdict([on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs]),
+                      "; ".join(f"{on.scene} {on.light.upper()}: {on.ate_rmse_mean:.3f} vs {off.ate_rmse_mean:.3f} m, "
+                                f"{on.loops_accepted} loops accepted" for on, off in pairs) or "no scored pair"))
+    rgbd = [c for c in ran if c.frontend == "clear-ir" and c.seq == "sq1" and c.light == "ell" and c.mode == "rgbd"]
+    out.append(Target("RGB-D RMSE <= 1% of path length on SQ1 ELL with CLEAR-IR",
+                      _verdict([c.status == "ok" and c.ate_percent_of_path <= 1.0 for c in rgbd]),
+                      "; ".join(f"{c.scene}: {c.text()}"
+                                + (f", {c.ate_percent_of_path:.1f}% of path" if c.status == "ok" else "") for c in rgbd)
+                      or "no RGB-D run"))
+    tracker = [c.track_ms_mean for c in ran if c.track_ms_mean is not None]
+    out.append(Target("the tracker's own work (without the networks) <= 30 ms per frame",
+                      _verdict([max(tracker) <= 30.0] if tracker else []),
+                      f"mean per cell {min(tracker):.1f}–{max(tracker):.1f} ms" if tracker else "no initialised run"))
+    return out
+
+
+def _column(seq: str, light: str) -> str:
+    return f"{seq.upper()} {light.upper()}"
+
+
+def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list[str], ablation_frontend: str,
+             plots: list[str]) -> str:
+    """table.md: the header lines, one Table-2 layout per scene, the ablations, the targets and the plots."""
+    lines = ["# slam bench: Table 2 on simulator sequences", "", *header, "",
+             "Entries: ATE RMSE in metres (Sim(3)-aligned for monocular, SE(3) for RGB-D), mean ± sample std over "
+             "the seeds that initialised; in brackets the share of frames tracked (mean over seeds, DNI as 0), "
+             f"† when under {LOST_SHARE:.0%} (lost for most of the run); DNI: no seed initialised; k/N DNI: k of N "
+             "seeds did not (RMSE over the rest). Preprocess: per-frame inference latency of the frontend's "
+             "preprocessing, mean ± std over every frame.", ""]
+    columns = [(s, l) for s in seqs for l in lights]
+    scenes = list(dict.fromkeys(c.scene for c in cells))
+    for scene in scenes:
+        main = {(c.seq, c.light, c.frontend): c for c in cells if c.scene == scene and c.variant == "main"}
+        frontends = list(dict.fromkeys(c.frontend for c in cells if c.scene == scene and c.variant == "main"))
+        lines += [f"## {scene}", "",
+                  "| frontend | " + " | ".join(_column(s, l) for s, l in columns) + " | preprocess ms |",
+                  "| --- |" + " --- |" * (len(columns) + 1)]
+        notes = []
+        for f in frontends:
+            row = [main[(s, l, f)].text() if (s, l, f) in main else "" for s, l in columns]
+            pooled = [c for c in main.values() if c.frontend == f and c.preprocess_ms_mean is not None]
+            latency = ""
+            if pooled:
+                mean, std = _pool(np.array([c.frames for c in pooled], float),
+                                  np.array([c.preprocess_ms_mean for c in pooled]),
+                                  np.array([np.nan if c.preprocess_ms_std is None else c.preprocess_ms_std
+                                            for c in pooled]))
+                latency = f"{mean:.1f}" + (f" ± {std:.1f}" if std is not None else "")
+            lines.append(f"| {f} | " + " | ".join(row) + f" | {latency} |")
+            skipped = {c.reason for c in main.values() if c.frontend == f and c.status == "skipped"}
+            notes += [f"- {f} skipped: {reason}" for reason in sorted(skipped)]
+        lines += ["", *notes, ""] if notes else [""]
+    ablations = [c for c in cells if c.frontend == ablation_frontend and c.variant != "main"]
+    if ablations:
+        lines += [f"## Loop closure and RGB-D ({ablation_frontend})", "",
+                  "| scene | sequence | variant | ATE RMSE (m) | % of path | loops accepted / rejected |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        by_key = {(c.scene, c.seq, c.light, c.variant): c for c in cells if c.frontend == ablation_frontend}
+        for a in ablations:
+            base = by_key.get((a.scene, a.seq, a.light, "main"))
+            for c in (base, a):
+                if c is None:
+                    continue
+                label = c.mode + (", --no-loop" if c.variant == "no-loop" else "")
+                seeds = f"{len(c.seeds)} seed" + ("s" if len(c.seeds) > 1 else "")
+                pct = f"{c.ate_percent_of_path:.1f}%" if c.ate_percent_of_path is not None else ""
+                lines.append(f"| {c.scene} | {_column(c.seq, c.light)} | {label} ({seeds}) | {c.text()} | {pct} | "
+                             f"{c.loops_accepted} / {c.loops_rejected} |")
+        lines.append("")
+    lines += ["## Targets (issue 5)", ""]
+    lines += [f"- **{t.verdict}**: {t.claim} ({t.detail})" for t in targets(cells, ablation_frontend)]
+    if plots:
+        lines += ["", "## Trajectories (top view, x-z of the first ground-truth camera)", ""]
+        lines += [f"![{p}]({p})" for p in plots]
+    return "\n".join(lines) + "\n"
+
+
+CSV_FIELDS = [f for f in Cell.__dataclass_fields__ if f != "seeds"] + ["seeds", "entry"]
+
+
+def csv_text(cells: list[Cell]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    for c in cells:
+        row = asdict(c)
+        row["seeds"] = " ".join(map(str, c.seeds))
+        row["entry"] = c.text()
+        writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
+    return buffer.getvalue()
+
+
+def results_json(bench: dict, records: list[RunRecord], cells: list[Cell], ablation_frontend: str) -> str:
+    return json.dumps({"bench": bench, "cells": [asdict(c) | {"entry": c.text()} for c in cells],
+                       "targets": [asdict(t) for t in targets(cells, ablation_frontend)],
+                       "runs": [asdict(r) for r in records]}, indent=2) + "\n"

@@ -1,0 +1,211 @@
+"""One recording through the whole chain: preprocess, extract, track, map, close loops, evaluate, write the outputs.
+
+`slam run` is this function behind a command line; `slam bench` calls it once per (sequence, frontend, seed).
+Into `out`: trajectory.tum (every tracked frame), keyframes.tum, report.json / report.md and, with ground truth,
+ATE and RPE in the report. Ctrl-C stops reading and the outputs of the frames processed so far are still written
+(the report says interrupted). Only what a real D455 bag carries is used: simulator truth is never read.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from datasets.bag_reader import open_recording
+from datasets.errors import InputError
+from datasets.trajectory import Trajectory, read_tum, write_tum
+from slam.frontends import FRONTENDS, camera_for, frame_image
+from slam.run_report import Accuracy, RunReport
+
+FEATURES = ("orb", "superpoint", "xfeat")
+VOCABULARY_DIR = Path(__file__).resolve().parent / "vocabularies"  # shipped place-recognition vocabularies
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run one recording: the `slam run` flags other than the bag and the output folder."""
+
+    frontend: str = "clear-ir"
+    features: str = "orb"
+    mode: str = "mono"  # "mono" or "rgbd"
+    gt: Path | None = None  # ground-truth TUM file (None: ground truth in the bag, if any)
+    rrd: Path | None = None  # rerun recording to write
+    loop_closure: bool = True
+    max_frames: int | None = None
+    resize: float = 1.0
+    weights: Path | None = None  # denoiser weights (None: the shipped file)
+    feature_weights: Path | None = None
+    vocabulary: Path | None = None  # None: the shipped vocabulary of `features`
+    top_k: int = 1000
+    threads: int = 2
+    ir_topic: str | None = None
+    depth_topic: str | None = None
+    color_topic: str | None = None
+
+
+def check_options(options: RunOptions) -> None:
+    """Reject bad options before anything is opened or built (InputError naming the flag)."""
+    if options.frontend not in FRONTENDS:
+        raise InputError(f"--frontend {options.frontend}: choose from {', '.join(FRONTENDS)}")
+    if options.resize <= 0 or options.resize > 4:
+        raise InputError(f"--resize {options.resize}: expected a scale in (0, 4]")
+    if options.max_frames is not None and options.max_frames < 1:
+        raise InputError(f"--max-frames must be >= 1, got {options.max_frames}")
+    if options.mode == "rgbd" and FRONTENDS[options.frontend].stream != "ir":
+        raise InputError(f"--mode rgbd: depth is aligned to IR1, so it needs an IR frontend, not {options.frontend}")
+
+
+def stage_stats(samples: dict[str, list[float]]) -> dict[str, dict[str, float]]:
+    """Per stage: mean, median, p95 and std (std lets a benchmark pool several runs' latencies)."""
+    return {k: {"mean": float(np.mean(v)), "median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
+                "std": float(np.std(v))}
+            for k, v in samples.items() if v}
+
+
+def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
+    """ATE (Sim(3)-aligned for monocular, SE(3) for RGB-D) and RPE, or None with fewer than 3 matched poses."""
+    from slam.evaluation import ate, path_length, rpe
+
+    if len(est) < 3:
+        return None
+    alignment = "se3" if mode == "rgbd" else "sim3"
+    try:
+        result = ate(gt, est, align=alignment)
+        rel = rpe(gt, est, delta=1, scale=result.alignment.scale)
+    except ValueError:
+        return None
+    s = result.stats
+    return Accuracy(alignment=alignment, ate_rmse=s.rmse, ate_mean=s.mean, ate_std=s.std,
+                    rpe_rmse=rel.rmse, scale=result.alignment.scale, n_poses=s.n, path_length=path_length(result.gt))
+
+
+def _vocabulary(options: RunOptions):
+    """The vocabulary for loop closure and relocalisation, or None with the reason it is off."""
+    from slam.vocabulary import Vocabulary
+
+    if not options.loop_closure:
+        return None, "off (--no-loop)"
+    path = options.vocabulary or VOCABULARY_DIR / f"{options.features}.npz"
+    if options.vocabulary is None and not path.is_file():
+        return None, f"off (no shipped vocabulary for {options.features} features; give --vocabulary)"
+    return Vocabulary.load(path), "on"
+
+
+def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None,
+                  leave_progress: bool = True) -> RunReport:
+    """Run SLAM over `bag` into `out` and return the report (also written there as report.json / report.md).
+
+    `denoiser` reuses an already built preprocessing model (a benchmark builds each once); by default the one of
+    `options.frontend` is built here. `leave_progress=False` clears the per-frame bar when the run ends.
+    """
+    check_options(options)
+    choice = FRONTENDS[options.frontend]
+    import torch
+
+    from denoise.registry import make_denoiser
+    from frontend.registry import make_extractor
+    from slam.config import SlamConfig
+    from slam.system import Slam
+
+    torch.set_num_threads(options.threads)
+    with open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
+                        color_topic=options.color_topic) as rec:
+        camera, T_ir1_cam = camera_for(choice, rec.rig, str(bag))
+        if denoiser is None:
+            denoiser = make_denoiser(choice.denoiser, weights=options.weights)
+        extractor = make_extractor(options.features, weights=options.feature_weights, top_k=options.top_k)
+        vocabulary, loop_state = _vocabulary(options)
+        out.mkdir(parents=True, exist_ok=True)
+        if options.mode == "rgbd" and "depth" not in rec.streams:
+            raise InputError(f"{bag}: --mode rgbd needs a depth stream and the recording has none")
+        if options.resize != 1.0:
+            camera = camera.scaled(options.resize)
+        gt = read_tum(options.gt) if options.gt else rec.ground_truth
+        if gt is not None and choice.stream == "color":
+            gt = Trajectory(gt.t, gt.poses @ T_ir1_cam)  # ground truth of IR1 moved onto the colour camera
+        total = rec.topics[rec.streams["ir"].topic].count
+        if options.max_frames:
+            total = min(total, options.max_frames)
+        config = SlamConfig(loop_closure=vocabulary is not None, depth_scale=rec.rig.depth_scale)
+        slam = Slam(camera, mode=options.mode, config=config, vocabulary=vocabulary)
+        logger = None
+        if options.rrd:
+            from viz.rerun_log import RunLogger
+
+            logger = RunLogger(options.rrd, camera, name=f"{bag.stem}_{options.frontend}")
+            if gt is not None:
+                logger.log_ground_truth(gt)
+        latency: dict[str, list[float]] = {}
+        init_frame, n, interrupted = None, 0, False
+        bar = tqdm(total=total, desc=f"slam {options.frontend}", unit="frame", disable=None, file=sys.stderr,
+                   leave=leave_progress)
+        frames = rec.frames(depth=options.mode == "rgbd", color=choice.stream == "color", ir2=False)
+        try:
+            t_read = time.perf_counter()
+            for frame in frames:
+                if n >= total:
+                    break
+                if choice.stream == "ir" and frame.emitter_on is False:
+                    continue  # emitter on/off mode: the dark frames carry no dots and no scene
+                image = frame_image(choice, frame)
+                if image is None:
+                    continue
+                if options.resize != 1.0:
+                    image = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+                depth = frame.depth
+                if depth is not None and options.resize != 1.0:
+                    depth = cv2.resize(depth, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
+                t0 = time.perf_counter()
+                clean = denoiser(image)
+                t1 = time.perf_counter()
+                features = extractor.extract(clean)
+                t2 = time.perf_counter()
+                result = slam.process(frame.t, features, depth if options.mode == "rgbd" else None)
+                t3 = time.perf_counter()
+                for stage, ms in (("read", (t0 - t_read) * 1e3), ("preprocess", (t1 - t0) * 1e3),
+                                  ("extract", (t2 - t1) * 1e3), ("track_total", (t3 - t2) * 1e3)):
+                    latency.setdefault(stage, []).append(ms)
+                for stage, ms in result.latency_ms.items():
+                    latency.setdefault(f"slam/{stage}", []).append(ms)
+                if result.initialised and init_frame is None:
+                    init_frame = n
+                if logger is not None:
+                    logger.log_frame(n, frame.t, image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY),
+                                     clean, features.keypoints, result.T_world_cam, result.state.value,
+                                     {**result.latency_ms, "preprocess": (t1 - t0) * 1e3,
+                                      "extract": (t2 - t1) * 1e3}, n_inliers=result.n_inliers)
+                n += 1
+                bar.update(1)
+                bar.set_postfix(state=result.state.value, inliers=result.n_inliers, kf=slam.stats.n_keyframes)
+                t_read = time.perf_counter()
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            bar.close()
+        if n == 0:
+            raise InputError(f"{bag}: no usable {choice.stream} frames")
+        if not interrupted:
+            slam.finish()
+        est = slam.trajectory()
+        write_tum(out / "trajectory.tum", est)
+        write_tum(out / "keyframes.tum", slam.keyframe_trajectory())
+        stats = slam.stats
+        report = RunReport(
+            bag=str(bag), frontend=options.frontend, features=options.features, mode=options.mode, frames=n,
+            tracked=stats.n_tracked, keyframes=stats.n_keyframes, map_points=stats.n_map_points,
+            initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
+            loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
+            interrupted=interrupted, latency_ms=stage_stats(latency),
+            accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None)
+        report.write(out)
+        if logger is not None:
+            logger.log_map(n, est.t[-1] if len(est) else 0.0, slam.map_points())
+            if len(est):
+                logger.log_final_trajectory(est)
+            logger.close()
+    return report

@@ -1,0 +1,200 @@
+"""`slam bench`: the table pools seeds honestly (DNI, lost, skipped), matches the per-run reports, and resumes."""
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import slam.cli
+from datasets.trajectory import Trajectory
+from slam import bench_command as bench
+from slam.bench_plot import COLOURS, Track, draw_top_view
+from slam.bench_table import RunRecord, make_cell, markdown, targets
+from slam.pipeline import RunOptions
+from slam.run_report import Accuracy, RunReport
+
+
+def report(dni=False, rmse=0.1, tracked=None, frames=50, pre=(2.0, 0.5), loops=0, path=5.0) -> dict:
+    """A report.json as `slam run` writes it (tracking 80% of the frames unless told)."""
+    tracked = round(0.8 * frames) if tracked is None else tracked
+    acc = None if dni else Accuracy("sim3", rmse, rmse, 0.01, 0.01, 1.0, tracked, path)
+    r = RunReport(bag="seq.bag", frontend="clear-ir", features="orb", mode="mono", frames=frames,
+                  tracked=0 if dni else tracked, keyframes=0 if dni else 5, map_points=0, lost=0,
+                  initialised_at_frame=None if dni else 3, relocalisations=0, loops_accepted=loops, loops_rejected=0,
+                  loop_closure="on", interrupted=False, accuracy=acc,
+                  latency_ms={"preprocess": {"mean": pre[0], "median": pre[0], "p95": pre[0], "std": pre[1]},
+                              "track_total": {"mean": 9.0, "median": 9.0, "p95": 9.0, "std": 1.0}})
+    return json.loads(r.to_json())
+
+
+def record(seed, rep=None, frontend="clear-ir", seq="sq1", light="ell", variant="main", mode="mono", reason=""):
+    return RunRecord("test-office", seq, light, seed, frontend, variant, mode, "done" if rep else "skipped",
+                     reason=reason, report=rep)
+
+
+def test_cells_say_dni_lost_and_skipped_and_never_print_a_number_for_them():
+    dni = make_cell([record(0, report(dni=True)), record(1, report(dni=True))])
+    assert dni.status == "dni" and dni.text() == "DNI" and dni.ate_rmse_mean is None and dni.failed
+    mixed = make_cell([record(0, report(dni=True)), record(1, report(rmse=0.2, tracked=15))])
+    assert mixed.text() == "0.200 (15%†, 1/2 DNI)" and mixed.failed  # tracked: (0% + 30%) / 2
+    skipped = make_cell([record(0, reason="no weights: denoise/weights/zero-dce.pt not found")])
+    assert skipped.text() == "skipped (no weights)" and skipped.runs == 0
+    assert not any(ch.isdigit() for ch in skipped.text())
+
+
+def test_seeds_pool_into_mean_sample_std_and_frame_weighted_latency():
+    cell = make_cell([record(0, report(rmse=0.1, frames=10, pre=(1.0, 0.0), path=4.0)),
+                      record(1, report(rmse=0.3, frames=30, pre=(3.0, 0.0), path=4.0))])
+    assert cell.ate_rmse_mean == pytest.approx(0.2) and cell.ate_rmse_std == pytest.approx(np.std([0.1, 0.3], ddof=1))
+    assert cell.ate_percent_of_path == pytest.approx(5.0)
+    samples = np.r_[np.full(10, 1.0), np.full(30, 3.0)]  # what the pooled figures must equal
+    assert cell.preprocess_ms_mean == pytest.approx(samples.mean())
+    assert cell.preprocess_ms_std == pytest.approx(samples.std())
+    assert cell.text() == "0.200 ± 0.141 (80%)" and not cell.failed
+
+
+def test_targets_compare_loop_closure_against_no_loop():
+    on = make_cell([record(0, report(rmse=0.1, loops=2), seq="sq2")])
+    off = make_cell([record(0, report(rmse=0.3), seq="sq2", variant="no-loop")])
+    verdicts = {t.claim: t for t in targets([on, off], "clear-ir")}
+    loop = next(t for claim, t in verdicts.items() if "loop closure" in claim)
+    assert loop.verdict == "met" and "0.100 vs 0.300" in loop.detail
+    worse = make_cell([record(0, report(rmse=0.05), seq="sq2", variant="no-loop")])
+    assert next(t for t in targets([on, worse], "clear-ir") if "loop closure" in t.claim).verdict == "not met"
+    text = markdown([on, off], [], ["sq2"], ["ell"], "clear-ir", [])
+    assert "| test-office | SQ2 ELL | mono, --no-loop (1 seed) | 0.300 (80%) |" in text
+
+
+def parse(*argv) -> argparse.Namespace:
+    p = argparse.ArgumentParser()
+    bench.configure(p)
+    return p.parse_args(list(map(str, argv)))
+
+
+def test_quick_plan_covers_table_2_and_the_ablations(tmp_path):
+    s = bench.settings_from(parse("--out", tmp_path, "--quick"))
+    runs = bench.plan(s)
+    assert s.run.resize == 0.5 and s.seeds == 1 and s.scenes == ["test-office"]
+    main = {(r.sequence.seq, r.sequence.light, r.frontend) for r in runs if r.variant == "main"}
+    assert len(main) == 3 * 2 * 4 and len(runs) == len(main) + 2
+    extra = {(r.sequence.seq, r.sequence.light, r.variant, r.frontend) for r in runs if r.variant != "main"}
+    assert extra == {("sq2", "ell", "no-loop", "clear-ir"), ("sq1", "ell", "rgbd", "clear-ir")}
+    assert [r.options(s.run).mode for r in runs if r.variant == "rgbd"] == ["rgbd"]
+    assert not [r for r in runs if r.variant == "no-loop" and r.options(s.run).loop_closure]
+    assert bench.settings_from(parse("--out", tmp_path, "--quick", "--seeds", "2", "--resize", "1")).seeds == 2
+
+
+def test_a_cached_sequence_is_reused_only_when_rendered_alike(tmp_path):
+    seq = bench.Sequence("test-office", "fb", "ell", 0)
+    s = bench.settings_from(parse("--out", tmp_path, "--max-frames", "5"))
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    (folder / "seq.bag").write_bytes(b"x")
+    (folder / "meta.json").write_text(json.dumps({"interrupted": False}))
+    (folder / bench.SIM_RECORD).write_text(json.dumps({"argv": bench.sim_argv(seq, s, color=True)}))
+    assert bench.rendered(folder, bench.sim_argv(seq, s, color=True))
+    assert bench.rendered(folder, bench.sim_argv(seq, s, color=False))  # colour present but unused: fine
+    assert not bench.rendered(folder, bench.sim_argv(bench.Sequence("test-office", "fb", "ell", 1), s, color=True))
+    (folder / bench.SIM_RECORD).write_text(json.dumps({"argv": bench.sim_argv(seq, s, color=False)}))
+    assert not bench.rendered(folder, bench.sim_argv(seq, s, color=True))  # no colour stream to run rgb on
+    (folder / "meta.json").write_text(json.dumps({"interrupted": True}))
+    assert not bench.rendered(folder, bench.sim_argv(seq, s, color=False))
+
+
+def test_a_run_is_finished_only_if_complete_with_the_same_options_and_weights(tmp_path):
+    options, bag = RunOptions(frontend="clear-ir", resize=0.5), tmp_path / "seq.bag"
+    made = bench.run_record(options, bag, "ab12")
+    (tmp_path / bench.RUN_RECORD).write_text(json.dumps(made))
+    rep = report()
+    (tmp_path / "report.json").write_text(json.dumps(rep))
+    assert bench.finished(tmp_path, bench.run_record(options, bag, "ab12")) == rep
+    assert bench.finished(tmp_path, bench.run_record(RunOptions(frontend="clear-ir", resize=0.25), bag, "ab12")) is None
+    assert bench.finished(tmp_path, bench.run_record(options, bag, "cd34")) is None  # retrained weights: run again
+    (tmp_path / "report.json").write_text(json.dumps(rep | {"interrupted": True}))
+    assert bench.finished(tmp_path, made) is None
+
+
+def test_top_view_draws_each_estimate():
+    t = np.arange(20) * 0.1
+    poses = np.tile(np.eye(4), (20, 1, 1))
+    poses[:, 2, 3] = np.linspace(0, 2, 20)  # straight ahead along the first camera's z
+    shifted = poses.copy()
+    shifted[:, 0, 3] += 0.2
+    img = draw_top_view(Trajectory(t, poses), [Track("clear-ir", "clear-ir 0.2 m", Trajectory(t, shifted))], "t")
+    box = img[60:660, 60:620]
+    assert (np.abs(box.astype(int) - COLOURS["clear-ir"]).sum(axis=2) < 30).sum() > 100
+
+
+BENCH = ["--scenes", "test-office", "--seqs", "fb", "--lights", "ell", "--frontends", "raw-ir", "ir-classical",
+         "zero-dce", "--seeds", "1", "--max-frames", "8", "--resize", "0.5", "--threads", "1", "--no-ablations"]
+
+
+def run_bench(out: Path) -> int:
+    """The tiny bench: one 8-frame sequence, two frontends that run and zero-dce with its weights file missing."""
+    import denoise.weights
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(denoise.weights, "default_weights_path", lambda name: out.parent / f"missing-{name}.pt")
+        return slam.cli.main(["bench", *BENCH, "--out", str(out)])
+
+
+@pytest.fixture(scope="module")
+def tiny_bench(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "b"
+    assert run_bench(out) == 0
+    return out
+
+
+def test_tiny_bench_tables_match_the_run_reports(tiny_bench):
+    out = tiny_bench
+    rows = {r["frontend"]: r for r in csv.DictReader((out / "table.csv").open())}
+    assert set(rows) == {"raw-ir", "ir-classical", "zero-dce"}
+    table = (out / "table.md").read_text()
+    for frontend in ("raw-ir", "ir-classical"):
+        row = rows[frontend]
+        rep = json.loads((out / "runs" / "test-office_fb_ell_seed0" / frontend / "report.json").read_text())
+        assert rep["frames"] == 8 and int(row["runs"]) == 1
+        assert float(row["tracked_share"]) == pytest.approx(rep["tracked_share"])
+        assert float(row["preprocess_ms_mean"]) == pytest.approx(rep["latency_ms"]["preprocess"]["mean"])
+        if rep["dni"]:
+            assert row["status"] == "dni" and row["entry"] == "DNI" and row["ate_rmse_mean"] == ""
+        else:
+            assert float(row["ate_rmse_mean"]) == pytest.approx(rep["accuracy"]["ate_rmse"])
+        assert f"| {frontend} | {row['entry']} |" in table
+    assert rows["zero-dce"]["status"] == "skipped" and rows["zero-dce"]["entry"] == "skipped (no weights)"
+    assert "zero-dce skipped: no weights:" in table and "missing-zero-dce.pt" in table
+    assert not (out / "runs" / "test-office_fb_ell_seed0" / "zero-dce").exists()
+    results = json.loads((out / "results.json").read_text())
+    assert results["bench"]["runs_run"] == 2 and results["bench"]["sequences_rendered"] == 1
+    assert [r["report"] for r in results["runs"] if r["frontend"] == "raw-ir"][0] == json.loads(
+        (out / "runs" / "test-office_fb_ell_seed0" / "raw-ir" / "report.json").read_text())
+    plot = cv2.imread(str(out / "plots" / "test-office_fb_ell_seed0.png"))
+    assert plot is not None and plot.shape == (720, 960, 3)
+
+
+def test_rerun_resumes_skipping_finished_runs_and_the_cached_sequence(tiny_bench):
+    out = tiny_bench
+    runs = out / "runs" / "test-office_fb_ell_seed0"
+    before = {f: (runs / f / "report.json").stat().st_mtime_ns for f in ("raw-ir", "ir-classical")}
+    assert run_bench(out) == 0
+    results = json.loads((out / "results.json").read_text())["bench"]
+    assert (results["runs_run"], results["runs_reused"], results["sequences_reused"]) == (0, 2, 1)
+    assert before == {f: (runs / f / "report.json").stat().st_mtime_ns for f in before}
+    (runs / "raw-ir" / "report.json").unlink()  # as if interrupted before it finished
+    assert run_bench(out) == 0
+    results = json.loads((out / "results.json").read_text())["bench"]
+    assert (results["runs_run"], results["runs_reused"]) == (1, 1) and (runs / "raw-ir" / "report.json").is_file()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--seeds", "0"], "--seeds"),
+    (["--max-frames", "2"], "--max-frames"),
+    (["--resize", "0"], "--resize"),
+])
+def test_bad_flags_are_one_line_exit_2(tmp_path, capsys, argv, message):
+    assert slam.cli.main(["bench", "--out", str(tmp_path / "b"), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
