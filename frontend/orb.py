@@ -18,7 +18,9 @@ class OrbOptions(ExtractorOptions):
 
     ORB cannot describe a keypoint closer than its 31-pixel patch allows to the edge; `border` only widens that margin.
     Like ORB-SLAM (iniThFAST 20, minThFAST 7), a frame that yields fewer than half of top_k corners at fast_threshold
-    is detected again at min_fast_threshold, so dark, low-contrast frames (denoised IR in a dark room) still track.
+    is detected again at min_fast_threshold, after stretching its `stretch_percentiles` to 0-255: FAST thresholds are
+    absolute grey levels, and denoised IR from a dark room carries its structure in a few grey levels (std ~7). rBRIEF
+    compares pixel pairs, so the stretch leaves descriptors (and the shipped vocabulary) valid.
     """
 
     detection_threshold: float = 0.0
@@ -27,6 +29,7 @@ class OrbOptions(ExtractorOptions):
     min_fast_threshold: int = 7
     n_levels: int = 8
     scale_factor: float = 1.2
+    stretch_percentiles: tuple[float, float] = (1.0, 99.0)
 
 
 class OrbExtractor(Extractor):
@@ -53,7 +56,7 @@ class OrbExtractor(Extractor):
         h, w = image.shape
         keypoints, descriptors = self._orb.detectAndCompute(image, None)
         if self.options.top_k and len(keypoints) < self.options.top_k // 2:
-            keypoints, descriptors = self._orb_low.detectAndCompute(image, None)
+            keypoints, descriptors = self._orb_low.detectAndCompute(self._stretched(image), None)
         if descriptors is None or not keypoints:
             return Features.empty(32, True, (w, h))
         xy = np.array([k.pt for k in keypoints], np.float32)
@@ -64,6 +67,14 @@ class OrbExtractor(Extractor):
         if self.options.top_k:
             order = order[: self.options.top_k]
         return Features(xy[keep][order], scores[keep][order], descriptors[keep][order], True, (w, h))
+
+    def _stretched(self, image: np.ndarray) -> np.ndarray:
+        """`image` with its stretch percentiles mapped to 0 and 255 (unchanged when it is flat)."""
+        lo, hi = np.percentile(image, self.options.stretch_percentiles)
+        if hi - lo < 1:
+            return image
+        lut = np.clip((np.arange(256, dtype=np.float32) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+        return cv2.LUT(image, lut)
 
     def _radius_maxima(self, xy: np.ndarray, scores: np.ndarray, size: tuple[int, int]) -> np.ndarray:
         """True for keypoints whose score is the maximum within the NMS window (max-filter on a sparse score map)."""

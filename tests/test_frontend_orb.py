@@ -69,3 +69,15 @@ def test_orb_finds_corners_in_a_dark_low_contrast_frame():
     dark = (textured(3).astype(np.float32) * 0.12 + 10).astype(np.uint8)
     assert np.ptp(dark) < 40
     assert len(make_extractor("orb", top_k=500).extract(dark)) > 100
+
+
+def test_orb_on_a_washed_out_frame_finds_the_corners_of_the_full_contrast_frame():
+    """Denoised IR from a dark room keeps its structure in a few grey levels (std ~7): the low-threshold pass
+    stretches the frame first, so it finds the same corners as on the full-contrast frame, not a handful."""
+    full = textured(4)
+    washed = (full.astype(np.float32) * 0.06 + 110).round().astype(np.uint8)  # ~15 grey levels of contrast
+    orb = make_extractor("orb", top_k=500)
+    a, b = orb.extract(full), orb.extract(washed)
+    assert len(b) > 0.6 * len(a) > 100
+    d = np.linalg.norm(b.keypoints[:, None] - a.keypoints[None], axis=2).min(axis=1)
+    assert np.mean(d < 2.0) > 0.6  # at the same places
