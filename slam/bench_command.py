@@ -43,8 +43,10 @@ from slam.pipeline import FEATURES, RunOptions, check_options
 SIM_RECORD = "bench-sim.json"  # beside a rendered sequence: the `slam sim` options it was rendered with
 RUN_RECORD = "bench-run.json"  # beside a run's report: the options it ran with
 
+# Full resolution even in the quick flavour: the learned denoisers are trained on the sensor's dot scale, and at
+# --resize 0.5 their output is flat grey.
 QUICK = {"scenes": ["test-office"], "seeds": 1, "frontends": ["raw-ir", "ir-classical", "clear-ir", "rgb"],
-         "resize": 0.5, "decimate": 6, "ablation_lights": ["ell"]}
+         "resize": 1.0, "decimate": 6, "ablation_lights": ["ell"]}
 FULL = {"scenes": list(TEST_SCENES), "seeds": 3, "frontends": list(FRONTENDS), "resize": 1.0, "decimate": 3,
         "ablation_lights": None}  # None: every selected light
 
@@ -52,7 +54,7 @@ FULL = {"scenes": list(TEST_SCENES), "seeds": 3, "frontends": list(FRONTENDS), "
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, type=Path, help="bench folder: tables, plots, runs (and sequences)")
     p.add_argument("--quick", action="store_true",
-                   help="a few minutes: test-office, 1 seed, raw-ir/ir-classical/clear-ir/rgb, --resize 0.5, "
+                   help="a few minutes: test-office, 1 seed, raw-ir/ir-classical/clear-ir/rgb, "
                         "--decimate 6, ablations at ELL only (flags given explicitly still win)")
     p.add_argument("--scenes", nargs="+", choices=TEST_SCENES, default=None, help="default: all reserved test scenes")
     p.add_argument("--seqs", nargs="+", choices=SEQUENCES, default=list(SEQUENCES), help="sequences")
