@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from slam.run_report import STILL_SHARE
+
 LOST_SHARE = 0.5  # a run that tracked fewer than this share of its frames counts as lost (a failure)
 
 
@@ -61,11 +63,13 @@ class Cell:
     track_ms_mean: float | None = None  # the tracker's own work per frame (no networks), pooled
     loops_accepted: int = 0
     loops_rejected: int = 0
+    still_runs: int = 0  # runs whose estimate held still (slam.run_report.Accuracy.held_still)
 
     @property
     def failed(self) -> bool:
-        """DNI or lost for most of the run (in every seed that ran)."""
-        return self.status == "dni" or (self.runs > 0 and self.dni_runs + self.lost_runs == self.runs)
+        """DNI, lost for most of the run, or held still (in every seed that ran)."""
+        return self.status == "dni" or (self.runs > 0 and self.dni_runs + self.lost_runs + self.still_runs
+                                        >= self.runs)
 
     def text(self) -> str:
         """The Markdown table entry."""
@@ -78,7 +82,8 @@ class Cell:
         if self.status == "no-ate":
             return f"no ATE ({share} tracked{dni})"
         spread = f" ± {self.ate_rmse_std:.3f}" if self.ate_rmse_std is not None else ""
-        return f"{self.ate_rmse_mean:.3f}{spread} ({share}{dni})"
+        still = f", {self.still_runs}/{self.runs} held still‡" if self.still_runs else ""
+        return f"{self.ate_rmse_mean:.3f}{spread} ({share}{dni}{still})"
 
 
 def _pool(n: np.ndarray, mean: np.ndarray, std: np.ndarray) -> tuple[float, float | None]:
@@ -125,6 +130,8 @@ def make_cell(records: list[RunRecord]) -> Cell:
         cell.ate_rmse_mean = float(rmse.mean())
         cell.ate_rmse_std = float(rmse.std(ddof=1)) if len(rmse) > 1 else None
         cell.ate_percent_of_path = float(np.mean([100 * a["ate_rmse"] / a["path_length"] for a in scored]))
+        cell.still_runs = sum(a.get("estimated_path_length", a["path_length"]) < STILL_SHARE * a["path_length"]
+                              for a in scored)
     return cell
 
 
@@ -204,7 +211,8 @@ def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list
     lines = ["# slam bench: Table 2 on simulator sequences", "", *header, "",
              "Entries: ATE RMSE in metres (Sim(3)-aligned for monocular, SE(3) for RGB-D), mean ± sample std over "
              "the seeds that initialised; in brackets the share of frames tracked (mean over seeds, DNI as 0), "
-             f"† when under {LOST_SHARE:.0%} (lost for most of the run); DNI: no seed initialised; k/N DNI: k of N "
+             f"† when under {LOST_SHARE:.0%} (lost for most of the run); ‡ held still: the estimate covers under "
+             f"{STILL_SHARE:.0%} of the true path (it followed features fixed to the camera); DNI: no seed initialised; k/N DNI: k of N "
              "seeds did not (RMSE over the rest). Preprocess: per-frame inference latency of the frontend's "
              "preprocessing, mean ± std over every frame.", ""]
     columns = [(s, l) for s in seqs for l in lights]

@@ -15,7 +15,7 @@ class SlamConfig:
     refine_radius: float = 4.0  # px, second search of the local map from the refined pose
     pnp_reprojection_px: float = 4.0
     pnp_iterations: int = 100
-    min_tracked: int = 25  # inliers below this: the frame is LOST
+    min_tracked: int = 15  # inliers below this: the frame is LOST (ORB-SLAM's 30 assumes ~1000 keypoints a frame)
     local_map_keyframes: int = 10  # reference keyframe + its best covisible ones
     max_view_angle_deg: float = 60.0  # a point is not searched when seen this far off its mean viewing direction
 
@@ -26,11 +26,11 @@ class SlamConfig:
 
     # monocular initialisation
     init_min_features: int = 100
-    init_min_matches: int = 80
+    init_min_matches: int = 50  # ORB-SLAM's 100 is for ~1000 keypoints; a 320×240 frame may have 150
     init_search_radius: float = 80.0
     init_homography_ratio: float = 0.45  # R_H = S_H / (S_H + S_F) above this selects the homography
     init_min_parallax_deg: float = 1.0
-    init_min_points: int = 60
+    init_min_points: int = 40
     init_median_depth: float = 1.0  # the monocular map's unit: median depth of the first keyframe
 
     # RGB-D (depth aligned to IR1)
@@ -58,5 +58,6 @@ class SlamConfig:
     loop_ransac_iterations: int = 200
     reloc_candidates: int = 5
     reloc_min_inliers: int = 30
+    reinitialise_when_lost: bool = True  # restart mapping at the motion model's pose when relocalisation fails
     global_ba_iterations: int = 10  # on finish() after a loop closure; 0 disables
 

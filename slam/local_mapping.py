@@ -1,8 +1,9 @@
 """Local mapping, run synchronously on each new keyframe (ORB-SLAM's LocalMapping, Mur-Artal et al. 2015, Sec. VI).
 
 Recent-point culling (found/visible ratio, too few views), triangulation of new points with the best covisible
-keyframes (descriptor matches gated by epipolar distance, parallax and reprojection), fusion of duplicates by
-projection, and a local bundle adjustment over the covisibility window with the keyframes around it held fixed.
+keyframes (descriptor matches among epipolar-compatible pairs, then parallax and reprojection checks), fusion of
+duplicates by projection, and a local bundle adjustment over the covisibility window with the keyframes around it
+held fixed.
 """
 from __future__ import annotations
 
@@ -106,21 +107,24 @@ class LocalMapper:
         free_a, free_b = np.flatnonzero(kf.point_ids < 0), np.flatnonzero(nb.point_ids < 0)
         if len(free_a) == 0 or len(free_b) == 0:
             return 0
-        # mutual nearest neighbours over the whole image, then the epipolar gate: stricter than searching along
-        # the epipolar line, which pairs up look-alike keypoints that happen to lie on it
-        pairs = self.matcher.match(kf.features.descriptors[free_a], nb.features.descriptors[free_b])
+        # ORB-SLAM's SearchForTriangulation: descriptor matching among the pairs the epipolar geometry allows (χ²,
+        # 1 dof). Matching over the whole image first and gating afterwards loses most true pairs when a frame has
+        # few keypoints on repetitive texture (the ratio test fails against look-alikes anywhere in the image);
+        # look-alikes on the same epipolar line still fail the ratio test here, and parallax and reprojection
+        # checks follow
+        xa_all = kf.features.keypoints[free_a].astype(np.float64)
+        xb_all = nb.features.keypoints[free_b].astype(np.float64)
+        F = fundamental_from_poses(self.K, nb.T_world_cam, kf.T_world_cam)
+        lines = np.column_stack([xb_all, np.ones(len(xb_all))]) @ F.T  # in kf's image, one per nb keypoint
+        num = xa_all @ lines[:, :2].T + lines[:, 2]
+        epi = num**2 / np.maximum(np.sum(lines[:, :2] ** 2, 1), 1e-12)
+        s2 = self.config.pixel_sigma**2
+        ca, cb = np.nonzero(epi < CHI2_1D * s2)
+        pairs = self.matcher.match_candidates(kf.features.descriptors[free_a], nb.features.descriptors[free_b], ca, cb)
         if len(pairs) == 0:
             return 0
         ia, ib = free_a[pairs[:, 0]], free_b[pairs[:, 1]]
-        xa, xb = kf.features.keypoints[ia].astype(np.float64), nb.features.keypoints[ib].astype(np.float64)
-        s2 = self.config.pixel_sigma**2
-        F = fundamental_from_poses(self.K, nb.T_world_cam, kf.T_world_cam)
-        lines = np.column_stack([xb, np.ones(len(xb))]) @ F.T
-        epi = (np.sum(lines[:, :2] * xa, 1) + lines[:, 2]) ** 2 / np.maximum(np.sum(lines[:, :2] ** 2, 1), 1e-12)
-        ok = epi < CHI2_1D * s2
-        ia, ib, xa, xb = ia[ok], ib[ok], xa[ok], xb[ok]
-        if len(ia) == 0:
-            return 0
+        xa, xb = xa_all[pairs[:, 0]], xb_all[pairs[:, 1]]
         X = triangulate(self.K, kf.T_world_cam, nb.T_world_cam, xa, xb)
         uva, za = project(self.K, invert(kf.T_world_cam), X)
         uvb, zb = project(self.K, invert(nb.T_world_cam), X)

@@ -1,7 +1,8 @@
 """What the tracker needs from a descriptor matcher, and a brute-force numpy implementation of it.
 
-The tracker only calls the two methods of `Matcher`, so any matcher (frontend.matching's included) plugs in through a
-thin adapter. Descriptors are N×D float32 with unit norm (L2 distance) or N×32 uint8 packed bits (Hamming distance).
+The tracker and mapper only call the three methods of `Matcher`, so any matcher plugs in through a thin adapter
+(frontend.matching.FrontendMatcher has match and match_guided). Descriptors are N×D float32 with unit norm (L2
+distance) or N×32 uint8 packed bits (Hamming distance).
 """
 from __future__ import annotations
 
@@ -19,6 +20,10 @@ class Matcher(Protocol):
                      radius: float) -> np.ndarray:
         """M×2 int pairs (i_query, i_train), one-to-one: each train descriptor (a map point predicted at train_xy)
         to its best query keypoint within `radius` pixels, if that one passes the threshold and ratio test."""
+
+    def match_candidates(self, query: np.ndarray, train: np.ndarray, iq: np.ndarray, it: np.ndarray) -> np.ndarray:
+        """M×2 int pairs (i_query, i_train), one-to-one, chosen among the candidate pairs (iq[k], it[k]) (e.g. those
+        a geometric constraint allows): each train descriptor to its best candidate query by threshold and ratio."""
 
 
 def as_signed_unit(descriptors: np.ndarray) -> np.ndarray:
@@ -125,6 +130,9 @@ class NearestNeighbourMatcher:
     def match_guided(self, query: np.ndarray, query_xy: np.ndarray, train: np.ndarray, train_xy: np.ndarray,
                      radius: float) -> np.ndarray:
         iq, it = radius_pairs(query_xy, train_xy, radius)
+        return self.match_candidates(query, train, iq, it)
+
+    def match_candidates(self, query: np.ndarray, train: np.ndarray, iq: np.ndarray, it: np.ndarray) -> np.ndarray:
         if len(iq) == 0:
             return np.zeros((0, 2), np.int64)
         dist = pair_distances(query, train, iq, it)

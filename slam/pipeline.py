@@ -81,7 +81,8 @@ def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
         return None
     s = result.stats
     return Accuracy(alignment=alignment, ate_rmse=s.rmse, ate_mean=s.mean, ate_std=s.std,
-                    rpe_rmse=rel.rmse, scale=result.alignment.scale, n_poses=s.n, path_length=path_length(result.gt))
+                    rpe_rmse=rel.rmse, scale=result.alignment.scale, n_poses=s.n, path_length=path_length(result.gt),
+                    estimated_path_length=path_length(result.aligned))
 
 
 def _vocabulary(options: RunOptions):

@@ -25,6 +25,7 @@ class TrackingResult:
     is_keyframe: bool
     relocalised: bool = False
     initialised: bool = False
+    reinitialised: bool = False  # mapping restarted after a loss that relocalisation could not recover
     loop_closed: bool = False
     latency_ms: dict[str, float] = field(default_factory=dict)
 
@@ -57,6 +58,7 @@ class SlamStats:
     n_tracked: int
     n_lost: int
     n_relocalisations: int
+    n_reinitialisations: int
     n_keyframes: int
     n_map_points: int
     n_loops_accepted: int

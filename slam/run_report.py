@@ -9,6 +9,9 @@ from pathlib import Path
 from datasets.atomic import atomic_write_text
 
 
+STILL_SHARE = 0.25
+
+
 @dataclass
 class Accuracy:
     """ATE after alignment ('sim3' for monocular, 'se3' for RGB-D) and RPE over consecutive frames, metres."""
@@ -21,6 +24,13 @@ class Accuracy:
     scale: float
     n_poses: int
     path_length: float
+    estimated_path_length: float  # of the aligned estimate: near zero when the tracker held still
+
+    @property
+    def held_still(self) -> bool:
+        """The estimate covers under a quarter of the true path: the tracker followed features fixed to the camera
+        (projector dots, or their residue) rather than the room, however many frames it called tracked."""
+        return self.estimated_path_length < STILL_SHARE * self.path_length
 
 
 @dataclass
@@ -59,6 +69,9 @@ class RunReport:
         if self.accuracy is not None:
             a = self.accuracy
             text += f", ATE RMSE {a.ate_rmse:.3f} m ({a.alignment}, {a.ate_rmse / a.path_length:.1%} of path)"
+            if a.held_still:
+                text += (f"; but the estimate moved {a.estimated_path_length:.2f} m of the true {a.path_length:.2f} m: "
+                         "it held still on features fixed to the camera")
         return text
 
     def to_json(self) -> str:

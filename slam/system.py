@@ -26,7 +26,7 @@ from slam.matcher import Matcher, NearestNeighbourMatcher
 from slam.place_recognition import KeyframeDatabase
 from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
 from slam.tracking import FrameEstimate, Tracker
-from slam.two_view import TwoViewOptions, reconstruct
+from slam.two_view import TwoViewOptions, TwoViewReconstruction, reconstruct
 from slam.vocabulary import Vocabulary
 
 MODES = ("mono", "rgbd")
@@ -48,6 +48,22 @@ class _InitReference:
     index: int
     t: float
     features: Features
+
+
+@dataclass
+class _LossAnchor:
+    """The last tracked pose and velocity when tracking was lost: the constant-velocity model places a map restarted
+    after the loss in the old map's frame (and, in monocular mode, its scale) until a loop closure ties them."""
+
+    index: int
+    T_world_cam: np.ndarray
+    velocity: np.ndarray | None
+    median_depth: float  # of the reference keyframe's points, in map units
+
+    def predict(self, index: int) -> np.ndarray:
+        if self.velocity is None:
+            return self.T_world_cam.copy()
+        return self.T_world_cam @ np.linalg.matrix_power(self.velocity, index - self.index)
 
 
 class Slam:
@@ -74,6 +90,9 @@ class Slam:
         self._latency: dict[str, list[float]] = {}
         self._n_lost = 0
         self._n_relocalisations = 0
+        self._n_reinitialisations = 0
+        self._last_index = -1
+        self._anchor: _LossAnchor | None = None
         self._initialised_at: float | None = None
         self._database: KeyframeDatabase | None = None
         self._loops: LoopCloser | None = None
@@ -165,7 +184,7 @@ class Slam:
         loops = self.loop_closures
         return SlamStats(
             n_frames=self._frame_index, n_tracked=len(self._records), n_lost=self._n_lost,
-            n_relocalisations=self._n_relocalisations,
+            n_relocalisations=self._n_relocalisations, n_reinitialisations=self._n_reinitialisations,
             n_keyframes=len(self.map.keyframes) if self.map else 0,
             n_map_points=int(self.map.points.alive.sum()) if self.map else 0,
             n_loops_accepted=sum(lc.accepted for lc in loops), n_loops_rejected=sum(not lc.accepted for lc in loops),
@@ -211,23 +230,29 @@ class Slam:
             self._initialised_at = t
         return result
 
-    def _initialise_rgbd(self, index: int, t: float, features: Features,
-                         kp_depth: np.ndarray | None) -> TrackingResult:
+    def _initialise_rgbd(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
+                         T_world_cam: np.ndarray | None = None) -> TrackingResult:
+        """A keyframe with a point at every keypoint that has depth, at the origin (or where a loss anchor says)."""
         c = self.config
         valid = np.flatnonzero(kp_depth > 0) if kp_depth is not None else np.zeros(0, np.int64)
         if len(valid) < c.init_min_depth_points:
             self.init_failure = f"{len(valid)} keypoints with valid depth, need {c.init_min_depth_points}"
             return self._not_initialised(t, 0, {})
-        kf = self.map.add_keyframe(index, t, np.eye(4), features, kp_depth)
-        self.map.add_points(kf, valid, backproject(self.K, features.keypoints[valid].astype(np.float64),
-                                                   kp_depth[valid]))
+        pose = np.eye(4) if T_world_cam is None else T_world_cam
+        kf = self.map.add_keyframe(index, t, pose, features, kp_depth)
+        X = backproject(self.K, features.keypoints[valid].astype(np.float64), kp_depth[valid])
+        self.map.add_points(kf, valid, transform(pose, X))
         self._start_tracking(kf, index)
         self._add_to_database(kf)
         self.init_failure = ""
         return TrackingResult(t, kf.T_world_cam.copy(), TrackingState.OK, len(valid), len(valid), True,
                               initialised=True)
 
-    def _initialise_mono(self, index: int, t: float, features: Features) -> TrackingResult:
+    def _initialise_mono(self, index: int, t: float, features: Features,
+                         anchor: _LossAnchor | None = None) -> TrackingResult:
+        """Two-view initialisation against a reference frame kept until too few matches are left. The first map has
+        view 0 at the origin and median depth `init_median_depth`; a map restarted after a loss is placed by the
+        loss anchor's motion model, with the median depth the old map had there."""
         c = self.config
         if len(features) < c.init_min_features:
             self._init_ref = None
@@ -250,48 +275,73 @@ class Slam:
         if recon is None:
             self.init_failure = reason
             return self._not_initialised(t, len(pairs), {})
-        scale = c.init_median_depth / float(np.median(recon.points[:, 2]))
-        T_0_1 = recon.T_0_1.copy()
-        T_0_1[:3, 3] *= scale
-        kf0 = self.map.add_keyframe(ref.index, ref.t, np.eye(4), ref.features)
-        kf1 = self.map.add_keyframe(index, t, T_0_1, features)
-        sel = pairs[recon.match_index]
-        ids = self.map.add_points(kf1, sel[:, 0], recon.points * scale)
-        self.map.add_observations(kf0, sel[:, 1], ids)
-        rows = self.map.observation_rows(ids)
-        result = bundle_adjust(self.map, self.K, np.array([1]), np.array([0]), rows,
-                               BundleOptions(c.pixel_sigma, 2 * c.ba_iterations))
-        self._mapper.remove_outliers(result.outlier_rows)
-        alive = self.map.alive_points()
-        if len(alive) < c.init_min_points:
-            self.init_failure = f"{len(alive)} points survive bundle adjustment, need {c.init_min_points}"
-            self.map = None
-            self._create_map(features)
+        structure = self._two_view_structure(ref, index, t, features, pairs[recon.match_index], recon)
+        if structure is None:
             self._init_ref = _InitReference(index, t, features)
             return self._not_initialised(t, len(pairs), {})
-        # bundle adjustment may have drifted the scale: restore median depth = init_median_depth in view 0
-        rescale = c.init_median_depth / float(np.median(self.map.points.position[alive, 2]))
-        self.map.points.position[alive] *= rescale
-        kf1.T_world_cam[:3, 3] *= rescale
+        T_0_1, X_0, kp_cur, kp_ref = structure
+        if anchor is None:
+            T_world_0, median_depth = np.eye(4), c.init_median_depth
+        else:  # the scene's depth is the best scale link left: the new view rarely shares points with the old map
+            T_world_0, median_depth = anchor.predict(ref.index), anchor.median_depth
+        scale = median_depth / float(np.median(X_0[:, 2]))
+        T_0_1[:3, 3] *= scale
+        kf0 = self.map.add_keyframe(ref.index, ref.t, T_world_0, ref.features)
+        kf1 = self.map.add_keyframe(index, t, T_world_0 @ T_0_1, features)
+        ids = self.map.add_points(kf1, kp_cur, transform(T_world_0, X_0 * scale))
+        self.map.add_observations(kf0, kp_ref, ids)
         self._records.append(_FrameRecord(kf0.t, kf0.id, np.eye(4), 1.0))
         self._add_to_database(kf0)
         self._start_tracking(kf1, index)
         self._add_to_database(kf1)
         self._init_ref = None
         self.init_failure = ""
-        return TrackingResult(t, kf1.T_world_cam.copy(), TrackingState.OK, len(pairs), len(alive), True,
+        return TrackingResult(t, kf1.T_world_cam.copy(), TrackingState.OK, len(pairs), len(ids), True,
                               initialised=True)
+
+    def _two_view_structure(self, ref: _InitReference, index: int, t: float, features: Features,
+                            pairs: np.ndarray, recon: TwoViewReconstruction,
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """Bundle-adjust a two-view reconstruction in view 0's frame, in a scratch map so a refusal leaves the real
+        map untouched: (T_0_1, points, current keypoints, reference keypoints) of the surviving points, or None."""
+        c = self.config
+        scratch = Map(features.dim, features.binary)
+        kf0 = scratch.add_keyframe(ref.index, ref.t, np.eye(4), ref.features)
+        kf1 = scratch.add_keyframe(index, t, recon.T_0_1, features)
+        ids = scratch.add_points(kf1, pairs[:, 0], recon.points)
+        scratch.add_observations(kf0, pairs[:, 1], ids)
+        result = bundle_adjust(scratch, self.K, np.array([1]), np.array([0]), scratch.observation_rows(ids),
+                               BundleOptions(c.pixel_sigma, 2 * c.ba_iterations))
+        LocalMapper(scratch, self.K, c, self.matcher, rgbd=False).remove_outliers(result.outlier_rows)
+        alive = scratch.alive_points()
+        if len(alive) < c.init_min_points:
+            self.init_failure = f"{len(alive)} points survive bundle adjustment, need {c.init_min_points}"
+            return None
+        keypoint_of = np.full((2, len(scratch.points)), -1, np.int64)
+        for kf in (kf0, kf1):
+            seen = np.flatnonzero(kf.point_ids >= 0)
+            keypoint_of[kf.id, kf.point_ids[seen]] = seen
+        return (kf1.T_world_cam.copy(), scratch.points.position[alive].copy(), keypoint_of[1, alive],
+                keypoint_of[0, alive])
 
     def _start_tracking(self, kf: Keyframe, index: int) -> None:
         self.state = TrackingState.OK
         self._last_T = kf.T_world_cam.copy()
+        self._last_index = index
         self._velocity = None
         self._ref_kf = kf
         self._last_kf_index = index
         self._records.append(_FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
 
     # ---- tracking --------------------------------------------------------------------------------------------
-    def _lost(self, t: float, est: FrameEstimate | None, lat: dict[str, float]) -> TrackingResult:
+    def _lost(self, index: int, t: float, features: Features, est: FrameEstimate | None,
+              lat: dict[str, float]) -> TrackingResult:
+        if self.state is TrackingState.OK:  # just lost: remember where the motion model was, for a restart
+            ref_pts = self.map.keyframe_points(self._ref_kf)
+            depths = (self.map.points.position[ref_pts] - self._ref_kf.centre) @ self._ref_kf.T_world_cam[:3, 2]
+            self._anchor = _LossAnchor(self._last_index, self._last_T.copy(), self._velocity,
+                                       float(np.median(depths)) if len(depths) else self.config.init_median_depth)
+            self._init_ref = _InitReference(index, t, features) if self.mode == "mono" else None
         self.state = TrackingState.LOST
         self._velocity = None
         n_matches, n_inliers = (est.n_matches, est.n_inliers) if est is not None else (0, 0)
@@ -300,20 +350,22 @@ class Slam:
     def _track(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None) -> TrackingResult:
         c = self.config
         if len(features) < c.min_tracked:
-            return self._lost(t, None, {})
+            return self._lost(index, t, features, None, {})
         moving = self._velocity is not None
         T_pred = self._last_T @ self._velocity if moving else self._last_T
         est = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
                                   c.search_radius_no_motion)
         lat = dict(est.latency_ms)
         if est.n_inliers < c.min_tracked:
-            return self._lost(t, est, lat)
+            return self._lost(index, t, features, est, lat)
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
 
     def _relocalise(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None) -> TrackingResult:
+        """Place recognition against the map first; failing that (and if enabled), restart mapping here, placed by
+        the motion model at the loss, so the sequence goes on being tracked where the old map does not reach."""
         t0 = time.perf_counter()
         if len(features) < self.config.min_tracked:
-            return self._lost(t, None, {"relocalise": (time.perf_counter() - t0) * 1e3})
+            return self._lost(index, t, features, None, {"relocalise": (time.perf_counter() - t0) * 1e3})
         n = self.config.reloc_candidates
         if self._database is not None:
             ids, _ = self._database.query(self.vocabulary.bow(features.descriptors), top=n)
@@ -321,19 +373,35 @@ class Slam:
             ids = np.arange(len(self.map.keyframes) - 1, -1, -1)[:n]
         found = self._tracker.relocalise(features, [self.map.keyframes[i] for i in ids])
         lat = {"relocalise": (time.perf_counter() - t0) * 1e3}
-        if found is None:
-            return self._lost(t, None, lat)
-        est, kf = found
-        self._n_relocalisations += 1
-        self._ref_kf = kf
-        self.state = TrackingState.OK
-        return self._accept(index, t, features, kp_depth, est, lat, relocalised=True)
+        if found is not None:
+            est, kf = found
+            self._n_relocalisations += 1
+            self._ref_kf = kf
+            self.state = TrackingState.OK
+            self._anchor = self._init_ref = None
+            return self._accept(index, t, features, kp_depth, est, lat, relocalised=True)
+        if not self.config.reinitialise_when_lost or self._anchor is None:
+            return self._lost(index, t, features, None, lat)
+        t1 = time.perf_counter()
+        if self.mode == "rgbd":
+            result = self._initialise_rgbd(index, t, features, kp_depth, self._anchor.predict(index))
+        else:
+            result = self._initialise_mono(index, t, features, self._anchor)
+        lat["reinitialise"] = (time.perf_counter() - t1) * 1e3
+        if result.state is not TrackingState.OK:
+            return self._lost(index, t, features, None, lat)
+        self._n_reinitialisations += 1
+        self._anchor = None
+        result.latency_ms.update(lat)
+        result.initialised, result.reinitialised = False, True
+        return result
 
     def _accept(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None, est: FrameEstimate,
                 lat: dict[str, float], relocalised: bool) -> TrackingResult:
         """A frame tracked OK: update the motion model, decide on a keyframe, record the pose."""
         self._velocity = None if relocalised else invert(self._last_T) @ est.T_world_cam
         self._last_T = est.T_world_cam
+        self._last_index = index
         t0 = time.perf_counter()
         make_kf = self._need_keyframe(index, est)
         lat["keyframe_decision"] = (time.perf_counter() - t0) * 1e3
@@ -348,13 +416,15 @@ class Slam:
 
     def _need_keyframe(self, index: int, est: FrameEstimate) -> bool:
         """ORB-SLAM's rule, simplified for synchronous mapping: tracked share below a ratio of the reference
-        keyframe's well-observed points, or too long since the last keyframe."""
+        keyframe's determined points, or too long since the last keyframe. A point is determined by two views in
+        monocular mode but by one with depth, so a fresh RGB-D keyframe's points count from the start (counting
+        only points seen twice left RGB-D with nothing to compare against: no keyframe until the 10-frame gap)."""
         c = self.config
         since = index - self._last_kf_index
         if since < 1 or est.n_inliers < c.keyframe_min_tracked:
             return False
         ref_pts = self.map.keyframe_points(self._ref_kf)
-        ref_tracked = int((self.map.points.n_obs[ref_pts] >= 2).sum())
+        ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
         return est.n_inliers < c.keyframe_tracked_ratio * ref_tracked or since >= c.keyframe_max_gap
 
     def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,

@@ -3,7 +3,8 @@
 Model selection, scoring and the triangulation checks follow ORB-SLAM (Mur-Artal et al. 2015, Sec. IV): both models
 are scored by symmetric transfer error with χ² gates (T_H = 5.99, T_F = 3.84, Γ = 5.99); R_H = S_H / (S_H + S_F) above
 0.45 selects the homography. Each decomposition is triangulated and the one with clearly the most points in front of
-both cameras, at low reprojection error and with enough parallax, wins; anything ambiguous is refused.
+both cameras (or with too little parallax to tell), at low reprojection error, wins; it must give min_points points
+with parallax, a quarter of them above min_parallax_deg; anything ambiguous is refused.
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ class TwoViewReconstruction:
     match_index: np.ndarray
     model: str
     ratio_h: float
-    median_parallax_deg: float
+    parallax_deg: float  # exceeded by a quarter of the points
 
 
 @dataclass(frozen=True)
@@ -70,9 +71,26 @@ def score_fundamental(F: np.ndarray, x0: np.ndarray, x1: np.ndarray, sigma: floa
     return float(score), (c1 < CHI2_F) & (c0 < CHI2_F)
 
 
+def rotation_compensated_displacement(K: np.ndarray, x0: np.ndarray, x1: np.ndarray) -> np.ndarray:
+    """Pixel distance of each x1 from x0 carried by the best pure rotation of the rays (Kabsch 1976): the image motion
+    that only a translation explains, whatever the decomposition."""
+    Kinv = np.linalg.inv(K)
+    r0 = np.column_stack([x0, np.ones(len(x0))]) @ Kinv.T
+    r1 = np.column_stack([x1, np.ones(len(x1))]) @ Kinv.T
+    r0 /= np.linalg.norm(r0, axis=1, keepdims=True)
+    r1 /= np.linalg.norm(r1, axis=1, keepdims=True)
+    U, _, Vt = np.linalg.svd(r1.T @ r0)
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt  # argmin Σ‖r1 − R·r0‖²
+    p = (r0 @ R.T) @ K.T
+    return np.linalg.norm(p[:, :2] / p[:, 2:3] - x1, axis=1)
+
+
 def _check_motion(K: np.ndarray, R: np.ndarray, t: np.ndarray, x0: np.ndarray, x1: np.ndarray,
-                  sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Triangulate with view 1 = [R|t]·view 0; good: in front of both, reprojection < 2σ in both (ORB-SLAM)."""
+                  sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Triangulate with view 1 = [R|t]·view 0 (ORB-SLAM's CheckRT). consistent: reprojection < 2σ in both views
+    and in front of both, except that a point with almost no parallax may fall behind (its depth is noise: forward
+    motion has many such points near the epipole, and refusing them favours a wrong, sideways motion); mappable:
+    consistent, in front and with parallax."""
     T_1_0 = np.eye(4)
     T_1_0[:3, :3], T_1_0[:3, 3] = R, t / max(np.linalg.norm(t), 1e-12)
     T_0_1 = invert(T_1_0)
@@ -81,8 +99,10 @@ def _check_motion(K: np.ndarray, R: np.ndarray, t: np.ndarray, x0: np.ndarray, x
     uv1, z1 = project(K, T_1_0, X)
     err = np.maximum(np.sum((uv0 - x0) ** 2, 1), np.sum((uv1 - x1) ** 2, 1))
     cosp = parallax_cosines(X, np.zeros(3), T_0_1[:3, 3])
-    good = np.isfinite(X).all(1) & (z0 > 0) & (z1 > 0) & (err < 4 * sigma**2) & (cosp < 0.99998)
-    return good, X, cosp
+    parallax = cosp < 0.99998
+    front = (z0 > 0) & (z1 > 0)
+    consistent = np.isfinite(X).all(1) & (err < 4 * sigma**2) & (front | ~parallax)
+    return consistent, consistent & front & parallax, X, cosp
 
 
 def reconstruct(K: np.ndarray, x0: np.ndarray, x1: np.ndarray,
@@ -116,19 +136,36 @@ def reconstruct(K: np.ndarray, x0: np.ndarray, x1: np.ndarray,
     idx = np.flatnonzero(inliers)
     if len(idx) < options.min_points:
         return None, f"{model}: only {len(idx)} inliers"
+    # parallax seen in the pixels before any decomposition: with less, a sideways motion with a compensating rotation
+    # fits an essential matrix about as well as the true forward one and shows parallax the views do not have (a
+    # plane's homography keeps the translation in its perspective part, so it is not held to this)
+    shift = float(np.percentile(rotation_compensated_displacement(K, x0[idx], x1[idx]), 75))
+    min_shift = K[0, 0] * np.radians(options.min_parallax_deg)
+    if model == "essential" and shift < min_shift:
+        return None, f"parallax: a quarter of the matches move {shift:.1f} px beyond a rotation, need {min_shift:.1f}"
     trials = [_check_motion(K, R, t, x0[idx], x1[idx], s) for R, t in motions]
-    n_good = np.array([g.sum() for g, _, _ in trials])
-    order = np.argsort(-n_good)
-    best = int(order[0])
-    good, X, cosp = trials[best]
-    if len(trials) > 1 and n_good[order[1]] > 0.75 * n_good[best]:
-        return None, f"{model}: ambiguous decomposition ({n_good[best]} vs {n_good[order[1]]} good points)"
+    n_good = np.array([consistent.sum() for consistent, _, _, _ in trials])
+    n_mappable = np.array([mappable.sum() for _, mappable, _, _ in trials])
+    best = int(np.lexsort((-n_mappable, -n_good))[0])
+    _, mappable, X, cosp = trials[best]
+    # a rival explains as many points and gives as many with parallax: the views cannot tell the motions apart (a
+    # rival that explains them only as points at infinity, like a homography's plane/translation swap, does not count)
+    rival = (n_good > 0.75 * n_good[best]) & (n_mappable > 0.75 * n_mappable[best])
+    rival[best] = False
+    if rival.any():
+        other = int(np.flatnonzero(rival)[0])
+        return None, f"{model}: ambiguous decomposition ({n_good[best]} vs {n_good[other]} good points)"
     if n_good[best] < max(options.min_points, options.good_fraction * len(idx)):
         return None, f"{model}: {n_good[best]} of {len(idx)} inliers triangulate well"
-    parallax = float(np.degrees(np.median(np.arccos(np.clip(cosp[good], -1, 1)))))
+    if mappable.sum() < options.min_points:
+        return None, f"{model}: {mappable.sum()} points with parallax, need {options.min_points}"
+    # ORB-SLAM tests the 50th largest parallax of typically hundreds of points, not the median, which forward
+    # motion keeps low with the many points near the epipole while the points around them triangulate well; with
+    # the few points of a small image, the parallax a quarter of them exceed plays that part
+    parallax = float(np.degrees(np.arccos(np.clip(np.percentile(cosp[mappable], 25), -1, 1))))
     if parallax < options.min_parallax_deg:
-        return None, f"{model}: median parallax {parallax:.2f}° below {options.min_parallax_deg}°"
+        return None, f"{model}: parallax {parallax:.2f}° below {options.min_parallax_deg}° (upper quartile)"
     R, t = motions[best]
     T_1_0 = np.eye(4)
     T_1_0[:3, :3], T_1_0[:3, 3] = R, t / np.linalg.norm(t)
-    return TwoViewReconstruction(invert(T_1_0), X[good], idx[good], model, float(ratio_h), parallax), "ok"
+    return TwoViewReconstruction(invert(T_1_0), X[mappable], idx[mappable], model, float(ratio_h), parallax), "ok"

@@ -17,10 +17,10 @@ from slam.pipeline import RunOptions
 from slam.run_report import Accuracy, RunReport
 
 
-def report(dni=False, rmse=0.1, tracked=None, frames=50, pre=(2.0, 0.5), loops=0, path=5.0) -> dict:
+def report(dni=False, rmse=0.1, tracked=None, frames=50, pre=(2.0, 0.5), loops=0, path=5.0, moved=None) -> dict:
     """A report.json as `slam run` writes it (tracking 80% of the frames unless told)."""
     tracked = round(0.8 * frames) if tracked is None else tracked
-    acc = None if dni else Accuracy("sim3", rmse, rmse, 0.01, 0.01, 1.0, tracked, path)
+    acc = None if dni else Accuracy("sim3", rmse, rmse, 0.01, 0.01, 1.0, tracked, path, path if moved is None else moved)
     r = RunReport(bag="seq.bag", frontend="clear-ir", features="orb", mode="mono", frames=frames,
                   tracked=0 if dni else tracked, keyframes=0 if dni else 5, map_points=0, lost=0,
                   initialised_at_frame=None if dni else 3, relocalisations=0, loops_accepted=loops, loops_rejected=0,
@@ -43,6 +43,10 @@ def test_cells_say_dni_lost_and_skipped_and_never_print_a_number_for_them():
     skipped = make_cell([record(0, reason="no weights: denoise/weights/zero-dce.pt not found")])
     assert skipped.text() == "skipped (no weights)" and skipped.runs == 0
     assert not any(ch.isdigit() for ch in skipped.text())
+    # tracked every frame yet moved 0.1 m of a 5 m path: locked onto features fixed to the camera
+    still = make_cell([record(0, report(rmse=0.6, tracked=50, moved=0.1))])
+    assert still.text() == "0.600 (100%, 1/1 held still‡)" and still.failed
+    assert not make_cell([record(0, report(rmse=0.6, tracked=50, moved=4.0))]).failed
 
 
 def test_seeds_pool_into_mean_sample_std_and_frame_weighted_latency():

@@ -59,6 +59,25 @@ def test_matcher_finds_true_partners_and_is_one_to_one():
     assert len(m.match_guided(query, xy_query + 30, train, xy_train, radius=5.0)) == 0
 
 
+def test_matching_among_candidates_keeps_to_them():
+    """What the epipolar search of triangulation relies on: only allowed pairs, each train to its best allowed query
+    (so a look-alike elsewhere in the image neither steals nor vetoes the match), one-to-one."""
+    rng = np.random.default_rng(7)
+    train = unit_rows(rng, 200)
+    query = np.vstack([noisy(rng, train), noisy(rng, train[:100], 0.05)])  # 200+k: a closer look-alike of train k
+    iq = np.concatenate([np.arange(200), rng.integers(0, 300, 600)])
+    it = np.concatenate([np.arange(200), rng.integers(0, 200, 600)])
+    allowed = {(a, b) for a, b in zip(iq, it) if not (a >= 200 and b == a - 200)}
+    iq, it = np.array(sorted(allowed)).T
+    pairs = NearestNeighbourMatcher().match_candidates(query, train, iq, it)
+    assert {tuple(p) for p in pairs} <= allowed
+    assert np.sum(pairs[:, 0] == pairs[:, 1]) > 180
+    assert len(np.unique(pairs[:, 0])) == len(pairs) == len(np.unique(pairs[:, 1]))
+    # the same look-alikes anywhere in the image defeat plain mutual nearest neighbours on the first 100
+    plain = NearestNeighbourMatcher().match(query, train)
+    assert np.sum((plain[:, 0] == plain[:, 1]) & (plain[:, 0] < 100)) < 20
+
+
 def test_matcher_hamming_on_binary_descriptors():
     rng = np.random.default_rng(2)
     bits = rng.random((200, 256)) < 0.5
@@ -115,6 +134,38 @@ def test_two_view_selects_essential_for_depth_and_homography_for_a_plane():
     assert rec.model == "homography" and rec.ratio_h > 0.45
     assert np.degrees(rotation_angle(rec.T_0_1[:3, :3].T @ T[:3, :3])) < 1.0
     assert np.allclose(rec.points[:, 2] / np.median(rec.points[:, 2]), 1.0, atol=0.1)  # the plane is recovered
+
+
+def forward_pair(rng, forward_m, cam):
+    """A robot camera 0.45 m above the floor driving forward towards a wall, as the simulator's sequences do."""
+    floor = np.column_stack([rng.uniform(-2, 2, 200), np.full(200, 0.45), rng.uniform(1, 5, 200)])
+    wall = np.column_stack([rng.uniform(-2, 2, 200), rng.uniform(-1.5, 0.45, 200), rng.uniform(3, 4, 200)])
+    T = se3_exp(np.array([0.0, 0.005, 0.0, 0.0, 0.0, forward_m]))
+    X = np.vstack([floor, wall])
+    uv0, z0 = project(cam.K, np.eye(4), X)
+    uv1, z1 = project(cam.K, invert(T), X)
+    size = [cam.width, cam.height]
+    ok = (z0 > 0) & (z1 > 0) & (uv0 >= 0).all(1) & (uv0 < size).all(1) & (uv1 >= 0).all(1) & (uv1 < size).all(1)
+    idx = rng.permutation(np.flatnonzero(ok))[:120]  # the few keypoints of a 320×240 frame
+    return uv0[idx] + rng.normal(0, 0.7, (len(idx), 2)), uv1[idx] + rng.normal(0, 0.7, (len(idx), 2)), T
+
+
+def test_two_view_forward_motion_initialises_right_or_waits():
+    """Forward motion keeps most points near the epipole at low parallax: a median-parallax test then refuses pairs
+    the points around them determine well, while too short a baseline lets a sideways motion with a compensating
+    rotation fit as well as the true one. Enough baseline must initialise, mostly right; too little must wait."""
+    cam = D455_IR_640.scaled(0.5)
+    right = accepted = 0
+    for seed in range(20):
+        x0, x1, T = forward_pair(np.random.default_rng(seed), 0.14, cam)
+        rec, _ = reconstruct(cam.K, x0, x1)
+        if rec is not None:
+            accepted += 1
+            t_dir = T[:3, 3] / np.linalg.norm(T[:3, 3])
+            right += np.degrees(np.arccos(np.clip(rec.T_0_1[:3, 3] @ t_dir, -1, 1))) < 10
+    assert accepted >= 16 and right >= 0.7 * accepted
+    short = [reconstruct(cam.K, *forward_pair(np.random.default_rng(seed), 0.04, cam)[:2]) for seed in range(20)]
+    assert all(rec is None and "parallax" in reason for rec, reason in short)
 
 
 def test_two_view_refuses_pure_rotation():

@@ -48,3 +48,17 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, message):
     assert run(*argv, "--out", tmp_path / "o") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_headline_says_when_the_estimate_held_still():
+    from slam.run_report import Accuracy, RunReport
+
+    def headline(moved):
+        acc = Accuracy("se3", 0.6, 0.5, 0.1, 0.01, 1.0, 60, 2.16, moved)
+        return RunReport(bag="s.bag", frontend="clear-ir", features="orb", mode="rgbd", frames=60, tracked=60,
+                         keyframes=2, map_points=10, initialised_at_frame=0, lost=0, relocalisations=0,
+                         loops_accepted=0, loops_rejected=0, loop_closure="on", interrupted=False,
+                         latency_ms={}, accuracy=acc).headline()
+
+    assert "held still" in headline(0.01) and "0.01 m of the true 2.16 m" in headline(0.01)
+    assert "held still" not in headline(2.0)

@@ -142,6 +142,33 @@ def test_lost_then_relocalised(world, vocabulary, mode, use_vocabulary):
     assert ate(gt, traj, "sim3" if mode == "mono" else "se3").stats.rmse < 0.01 * path_length(gt)
 
 
+@pytest.mark.parametrize("mode", ["mono", "rgbd"])
+def test_a_loss_relocalisation_cannot_recover_restarts_mapping_in_the_old_frame(world, mode):
+    """After a blackout the room looks different (every descriptor negated, as if the lighting changed): the old map
+    cannot be recognised, so mapping restarts, placed by the motion model, and the lap goes on being tracked."""
+    blank = range(45, 48)
+
+    def relit(i, f):
+        if i in blank:
+            return Features.empty(f.dim, f.binary, f.image_size)
+        return Features(f.keypoints, f.scores, -f.descriptors, False, f.image_size) if i > blank[-1] else f
+
+    slam, gt, results = run(world, "sq1", mode, features_hook=relit)
+    back = next(i for i in range(blank[-1] + 1, len(results)) if results[i].state is TrackingState.OK)
+    assert results[back].reinitialised and not results[back].relocalised and back <= blank[-1] + 4
+    assert all(r.state is TrackingState.OK for r in results[back:])
+    assert slam.stats.n_reinitialisations == 1 and slam.stats.n_relocalisations == 0
+    # one trajectory in one frame: the restarted part continues the old one (monocular: with the scale carried over
+    # by the scene's depth)
+    err = ate(gt, slam.trajectory(), "sim3" if mode == "mono" else "se3").stats.rmse
+    assert err < 0.03 * path_length(gt)  # a restarted map left at the origin: 12-13%
+
+    stuck, _, stuck_results = run(world, "sq1", mode, config=SlamConfig(reinitialise_when_lost=False),
+                                  features_hook=relit)
+    assert all(r.state is TrackingState.LOST for r in stuck_results[blank[0]:])
+    assert stuck.stats.n_reinitialisations == 0
+
+
 @pytest.fixture(scope="module")
 def drifting_sq2(world, vocabulary):
     """SQ2 seen through a camera whose focal length is 2% longer than calibrated: the odometry drifts (each turn
