@@ -4,7 +4,9 @@ Model selection, scoring and the triangulation checks follow ORB-SLAM (Mur-Artal
 are scored by symmetric transfer error with χ² gates (T_H = 5.99, T_F = 3.84, Γ = 5.99); R_H = S_H / (S_H + S_F) above
 0.45 selects the homography. Each decomposition is triangulated and the one with clearly the most points in front of
 both cameras (or with too little parallax to tell), at low reprojection error, wins; it must give min_points points
-with parallax, a quarter of them above min_parallax_deg; anything ambiguous is refused.
+with parallax, a quarter of them above min_parallax_deg; anything ambiguous is refused, a plane's twofold homography
+decomposition included. The essential model also needs a quarter of the matches to move min_parallax_deg's worth of
+pixels beyond what a pure rotation explains.
 """
 from __future__ import annotations
 
@@ -148,9 +150,11 @@ def reconstruct(K: np.ndarray, x0: np.ndarray, x1: np.ndarray,
     n_mappable = np.array([mappable.sum() for _, mappable, _, _ in trials])
     best = int(np.lexsort((-n_mappable, -n_good))[0])
     _, mappable, X, cosp = trials[best]
-    # a rival explains as many points and gives as many with parallax: the views cannot tell the motions apart (a
-    # rival that explains them only as points at infinity, like a homography's plane/translation swap, does not count)
-    rival = (n_good > 0.75 * n_good[best]) & (n_mappable > 0.75 * n_mappable[best])
+    # a rival explains about as many points: the views cannot tell the motions apart (ORB-SLAM's rule). For a plane
+    # this is the homography's twofold ambiguity (translation and normal swapped): preferring the decomposition with
+    # more parallax picks the wrong one for forward motion over a floor, as it picks the right one for sideways
+    # motion along a wall
+    rival = n_good > 0.75 * n_good[best]
     rival[best] = False
     if rival.any():
         other = int(np.flatnonzero(rival)[0])

@@ -111,7 +111,7 @@ def two_view(X_world, T_world_1, rng, noise=0.5):
     return uv0[ok] + rng.normal(0, noise, (ok.sum(), 2)), uv1[ok] + rng.normal(0, noise, (ok.sum(), 2)), X_world[ok]
 
 
-def test_two_view_selects_essential_for_depth_and_homography_for_a_plane():
+def test_two_view_selects_essential_for_depth_and_refuses_a_planes_twofold_ambiguity():
     rng = np.random.default_rng(4)
     T = se3_exp(np.array([0.0, 0.08, 0.0, 0.25, 0.0, 0.1]))  # camera 1 in camera 0's frame
     scene = rng.uniform([-3, -1.5, 2], [3, 1.5, 8], (400, 3))
@@ -127,13 +127,16 @@ def test_two_view_selects_essential_for_depth_and_homography_for_a_plane():
     assert len(rec.points) > 300
     assert np.median(np.linalg.norm(scaled - X[rec.match_index], axis=1) / X[rec.match_index, 2]) < 0.05
 
+    # a plane: the homography explains the views, but its decomposition is twofold (translation and plane normal
+    # swapped, both in front of both cameras): sideways along a wall or forward over a floor, two views cannot tell
+    # which, and the one with more parallax is the wrong one over a floor. Refused, never a wrong motion
     wall = np.column_stack([rng.uniform(-3, 3, 400), rng.uniform(-1.5, 1.5, 400), np.full(400, 4.0)])
-    x0, x1, _ = two_view(wall, T, rng)
-    rec, reason = reconstruct(K, x0, x1)
-    assert rec is not None, reason
-    assert rec.model == "homography" and rec.ratio_h > 0.45
-    assert np.degrees(rotation_angle(rec.T_0_1[:3, :3].T @ T[:3, :3])) < 1.0
-    assert np.allclose(rec.points[:, 2] / np.median(rec.points[:, 2]), 1.0, atol=0.1)  # the plane is recovered
+    floor = np.column_stack([rng.uniform(-3, 3, 400), np.full(400, 1.0), rng.uniform(1.5, 8, 400)])
+    forward = se3_exp(np.array([0.0, 0.02, 0.0, 0.0, 0.0, 0.4]))
+    for plane, motion in ((wall, T), (floor, forward)):
+        x0, x1, _ = two_view(plane, motion, rng)
+        rec, reason = reconstruct(K, x0, x1)
+        assert rec is None and reason.startswith("homography: ambiguous"), reason
 
 
 def forward_pair(rng, forward_m, cam):
@@ -153,7 +156,8 @@ def forward_pair(rng, forward_m, cam):
 def test_two_view_forward_motion_initialises_right_or_waits():
     """Forward motion keeps most points near the epipole at low parallax: a median-parallax test then refuses pairs
     the points around them determine well, while too short a baseline lets a sideways motion with a compensating
-    rotation fit as well as the true one. Enough baseline must initialise, mostly right; too little must wait."""
+    rotation (or the floor's homography with translation and normal swapped) fit as well as the true one. Enough
+    baseline must initialise, mostly right; too little must wait."""
     cam = D455_IR_640.scaled(0.5)
     right = accepted = 0
     for seed in range(20):
@@ -164,8 +168,9 @@ def test_two_view_forward_motion_initialises_right_or_waits():
             t_dir = T[:3, 3] / np.linalg.norm(T[:3, 3])
             right += np.degrees(np.arccos(np.clip(rec.T_0_1[:3, 3] @ t_dir, -1, 1))) < 10
     assert accepted >= 16 and right >= 0.7 * accepted
-    short = [reconstruct(cam.K, *forward_pair(np.random.default_rng(seed), 0.04, cam)[:2]) for seed in range(20)]
-    assert all(rec is None and "parallax" in reason for rec, reason in short)
+    for seed in range(20):
+        rec, reason = reconstruct(cam.K, *forward_pair(np.random.default_rng(seed), 0.04, cam)[:2])
+        assert rec is None and ("parallax" in reason or "ambiguous" in reason), reason
 
 
 def test_two_view_refuses_pure_rotation():
