@@ -35,7 +35,7 @@ from denoise.evaluation import (DOT_RESIDUAL_THRESHOLD, MARKER_CORNER_TOLERANCE_
 from denoise.onnx_runtime import BACKENDS, OnnxModel
 from denoise.registry import make_denoiser
 from denoise.weights import MODELS, default_weights_path
-from slam.cli import option_words
+from slam.cli import name_file_pairs, option_words
 from viz.report_format import fmt, json_safe, table
 
 METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "zero-dce")
@@ -220,15 +220,8 @@ def sim_folder_source(folders: list[Path], frames: int) -> EvalSource:
 
 # ---------------------------------------------------------------------------------------------- the methods
 def parse_weights(items: list[str]) -> dict[str, Path]:
-    out = {}
-    for item in items:
-        name, sep, path = item.partition("=")
-        if not sep or not path:
-            raise InputError(f"--weights {item}: expected NAME=FILE, e.g. clear-ir=runs/clear-ir/weights.pt")
-        if name not in MODELS:
-            raise InputError(f"--weights {item}: {name!r} is not a learned method ({', '.join(MODELS)})")
-        out[name] = Path(path)
-    return out
+    return {name: Path(path) for _, name, path in
+            name_file_pairs(items, "--weights", list(MODELS), "clear-ir=runs/clear-ir/weights.pt")}
 
 
 def build_methods(names: list[str], weights: dict[str, Path], backend: str) -> tuple[dict[str, Denoiser],

@@ -39,6 +39,7 @@ from frontend.homography import sample_homography
 from frontend.matching import FrontendMatcher, Matches, match_features
 from frontend.registry import EXTRACTORS, make_extractor
 from slam.cli import option_words
+from slam.cli import name_file_pairs
 from viz.report_format import fmt, json_safe, table
 
 PREPROCESS = ("raw-ir", "clear-ir", "unet", "ir-classical", "clean")
@@ -203,12 +204,8 @@ def score_into(cell: Cell, features: list[Features], dots: list[np.ndarray], pai
 # --------------------------------------------------------------------------------------------- the methods
 def parse_feature_weights(items: list[str], chosen: list[str]) -> dict[str, str]:
     out = {}
-    for item in items:
-        name, sep, path = item.partition("=")
-        if not sep or not path:
-            raise InputError(f"--feature-weights {item}: expected NAME=FILE, e.g. superpoint=runs/sp/weights.pt")
-        if name not in EXTRACTORS:
-            raise InputError(f"--feature-weights {item}: unknown extractor {name!r} ({', '.join(EXTRACTORS)})")
+    for item, name, path in name_file_pairs(items, "--feature-weights", list(EXTRACTORS),
+                                            "superpoint=runs/sp/weights.pt"):
         if name not in chosen:
             raise InputError(f"--feature-weights {item}: {name} is not among --extractors")
         if path == "random" and name != "superpoint":

@@ -54,6 +54,19 @@ def option_words(args: argparse.Namespace, skip: tuple[str, ...] = ()) -> list[s
     return words
 
 
+def name_file_pairs(items: list[str], flag: str, names, example: str) -> list[tuple[str, str, str]]:
+    """Parse NAME=FILE flag values into (item, name, file), NAME one of `names`; InputError naming the bad item."""
+    out = []
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not path:
+            raise InputError(f"{flag} {item}: expected NAME=FILE, e.g. {example}")
+        if name not in names:
+            raise InputError(f"{flag} {item}: unknown name {name!r} (choose from {', '.join(names)})")
+        out.append((item, name, path))
+    return out
+
+
 def _chosen(argv: list[str]) -> str | None:
     return next((a for a in argv if not a.startswith("-")), None)
 
