@@ -281,3 +281,10 @@ def test_training_in_chunks_equals_one_run(tmp_path):
     assert first.epochs_run == 1 and (tmp_path / "chunks" / "clear-ir.json").is_file()
     rest = run_training(tmp_path / "chunks", epochs=3, resume=True)
     assert rest.epochs_run == 3 and rest.sha256 == whole.sha256
+
+
+def test_exposure_mean_flag_takes_a_mean_in_0_1_or_off():
+    assert train_command._exposure("off") is None and train_command._exposure("0.35") == 0.35
+    for bad in ("0", "1.5", "bright"):
+        with pytest.raises(argparse.ArgumentTypeError, match="'off'"):
+            train_command._exposure(bad)
