@@ -4,7 +4,7 @@ The tracker's own work (local-map lookup, guided matching, PnP RANSAC, motion-on
 decision) is reported per frame; local mapping (cull, triangulate, fuse, local BA in GTSAM) and loop closure run
 synchronously on keyframes and are reported per keyframe and amortised per frame. Also the ATE, as a sanity check
 that the timed run tracked. Run:
-    python -m bench.slam_tracker_latency [--features 1000] [--every 2] [--modes mono rgbd] [--matchers ours frontend]
+    python -m bench.slam_tracker_latency [--features 1000] [--every 2] [--modes mono rgbd]
 """
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ import numpy as np
 from datasets.camera import D455_IR_640
 from datasets.sim.trajectories import decimate, make_trajectory
 from slam.evaluation import ate, path_length
-from slam.matcher import NearestNeighbourMatcher
 from slam.results import TrackingState
 from slam.synthetic import SensorModel, make_room, sequence
 from slam.system import TRACKER_STAGES, Slam
@@ -24,20 +23,12 @@ from slam.system import TRACKER_STAGES, Slam
 MAPPING_STAGES = ("mapping_cull", "mapping_triangulate", "mapping_fuse", "mapping_local_ba")
 
 
-def matcher_named(name: str):
-    if name == "ours":
-        return NearestNeighbourMatcher()
-    from frontend.matching import FrontendMatcher
-
-    return FrontendMatcher()
-
-
-def run_once(mode: str, matcher_name: str, n_features: int, every: int, seq: str) -> None:
+def run_once(mode: str, n_features: int, every: int, seq: str) -> None:
     gt = decimate(make_trajectory(seq, np.zeros(2), 1.3, np.array([3.0, 0.5, 0.5]), seed=1), every)
     world = make_room(n_landmarks=8 * n_features, seed=2)
     sensor = SensorModel(max_features=n_features)
     frames = list(sequence(world, D455_IR_640, gt, sensor, seed=3, with_depth=mode == "rgbd"))
-    slam = Slam(D455_IR_640, mode, matcher=matcher_named(matcher_name))
+    slam = Slam(D455_IR_640, mode)
     tracker_ms = []
     t0 = time.perf_counter()
     for f in frames:
@@ -48,7 +39,7 @@ def run_once(mode: str, matcher_name: str, n_features: int, every: int, seq: str
     st = slam.stats
     n_kp = np.mean([len(f.features) for f in frames])
     err = ate(gt, slam.trajectory(), "sim3" if mode == "mono" else "se3").stats.rmse
-    print(f"\n== {mode}, matcher {matcher_name}: {seq} at {30 / every:.0f} fps, {len(frames)} frames, "
+    print(f"\n== {mode}: {seq} at {30 / every:.0f} fps, {len(frames)} frames, "
           f"{n_kp:.0f} keypoints/frame, {st.n_keyframes} keyframes, {st.n_map_points} points, "
           f"tracked {st.n_tracked}/{st.n_frames}, ATE {err * 100:.2f} cm ({err / path_length(gt) * 100:.2f}% of path)")
     print(f"{'stage':24s} {'mean ms':>8s} {'p95 ms':>8s} {'n':>5s}")
@@ -70,11 +61,9 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=2, help="keep every n-th frame of the 30 fps path")
     parser.add_argument("--seq", default="sq1", choices=("fb", "sq1", "sq2"))
     parser.add_argument("--modes", nargs="+", default=["mono", "rgbd"], choices=("mono", "rgbd"))
-    parser.add_argument("--matchers", nargs="+", default=["ours"], choices=("ours", "frontend"))
     args = parser.parse_args()
     for mode in args.modes:
-        for m in args.matchers:
-            run_once(mode, m, args.features, args.every, args.seq)
+        run_once(mode, args.features, args.every, args.seq)
 
 
 if __name__ == "__main__":

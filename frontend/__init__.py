@@ -4,8 +4,8 @@
   `.extract_batch(images) -> list[Features]`; names in `EXTRACTORS` ("superpoint", "orb", "xfeat").
 - `Features`: keypoints N×2 float32 (x right, y down), scores N, descriptors N×D (unit-norm float32, or N×32 uint8
   bits for ORB), `binary`, `image_size` (w, h).
-- frontend.matching: mutual NN + Lowe ratio (L2 or Hamming), guided matching within a radius, and FrontendMatcher
-  for the tracker's Matcher protocol.
+- frontend.matching: mutual NN + Lowe ratio (L2 or Hamming), guided matching within a radius, and
+  NearestNeighbourMatcher, the implementation of the tracker's Matcher protocol (slam/matcher.py).
 - frontend.train and `slam train-features` (frontend.train_command): SuperPoint-style training — synthetic shapes,
   homographic adaptation of frames, joint detector + descriptor training.
 """

@@ -36,7 +36,7 @@ from frontend.evaluation import (CORRECT_PX, PairScores, corner_error, depth_tra
                                  relative_pose_error, score_pair)
 from frontend.features import Features
 from frontend.homography import sample_homography
-from frontend.matching import FrontendMatcher, Matches, match_features
+from frontend.matching import Matches, NearestNeighbourMatcher, match_features
 from frontend.registry import EXTRACTORS, make_extractor
 from slam.cli import option_words
 from slam.cli import name_file_pairs
@@ -52,7 +52,7 @@ POSE_OK_DEG = 10.0  # a relative pose counts as recovered when rotation and tran
 LATENCY_SIZES = ((640, 480), (320, 240))
 SHEET_TILE_WIDTH = 320
 SHEET_JPEG_QUALITY = 90
-TRACKER_MATCHER = FrontendMatcher()  # the tracker's ratio and distance caps, so the scores are the ones SLAM sees
+TRACKER_MATCHER = NearestNeighbourMatcher()  # the tracker's ratio and distance caps: the scores are the ones SLAM sees
 
 
 def configure(p: argparse.ArgumentParser) -> None:

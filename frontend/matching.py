@@ -1,7 +1,10 @@
 """Descriptor matching: mutual nearest neighbours with Lowe's ratio test, Hamming for binary, guided by predictions.
 
-Everything works on whole distance matrices (torch for float descriptors, numpy bit counts for binary ones), so
-the cost is a few matrix operations, never a Python loop over keypoints.
+Two consumers, one module. The evaluation works on whole distance matrices (`match_descriptors`, `match_features`,
+`match_guided`: torch, `Matches` with distances). The tracker's `NearestNeighbourMatcher` (the implementation of
+slam.matcher.Matcher) returns bare M×2 index pairs and, for guided search, scores only the pairs a radius grid
+lets through: at ~1000 keypoints × ~1500 map points, radius 15-40 px, that is 2-6× faster than a masked dense
+matrix. Never a Python loop over keypoints.
 """
 from __future__ import annotations
 
@@ -12,7 +15,15 @@ import torch
 
 from frontend.features import Features
 
-_HAMMING_CHUNK = 1 << 22  # uint64 words per XOR block: bounds memory for large keypoint sets
+_PAIR_BLOCK_BYTES = 1 << 18  # descriptor rows gathered per block in pair_distances: the block stays in cache
+
+
+def as_signed_unit(descriptors: np.ndarray) -> np.ndarray:
+    """Float descriptors as they are; packed bits as ±1/√bits vectors, for which ‖a−b‖² = 4·hamming/bits."""
+    if descriptors.dtype != np.uint8:
+        return np.asarray(descriptors, dtype=np.float32)
+    bits = np.unpackbits(descriptors, axis=1).astype(np.float32)
+    return (2 * bits - 1) / np.sqrt(bits.shape[1], dtype=np.float32)
 
 
 @dataclass
@@ -40,16 +51,14 @@ def l2_distances(desc0: np.ndarray | torch.Tensor, desc1: np.ndarray | torch.Ten
 
 
 def hamming_distances(desc0: np.ndarray, desc1: np.ndarray) -> torch.Tensor:
-    """(N,M) Hamming distances in bits between packed uint8 descriptor rows (XOR + popcount, in row blocks)."""
-    a, b = np.ascontiguousarray(desc0, np.uint8), np.ascontiguousarray(desc1, np.uint8)
-    if a.shape[1] % 8 == 0:  # 8 bytes per popcount instead of 1
-        a, b = a.view(np.uint64), b.view(np.uint64)
-    out = np.empty((len(a), len(b)), np.float32)
-    rows = max(1, _HAMMING_CHUNK // max(1, b.size))
-    for start in range(0, len(a), rows):
-        block = a[start:start + rows, None, :] ^ b[None, :, :]
-        out[start:start + rows] = np.bitwise_count(block).sum(axis=2, dtype=np.int32)
-    return torch.from_numpy(out)
+    """(N,M) Hamming distances in bits between packed uint8 descriptor rows.
+
+    One matrix product of ±1/√bits vectors (hamming = (1 − a·b)·bits/2, exact after rounding): 4× faster than
+    XOR + popcount over all pairs.
+    """
+    bits = np.asarray(desc0).shape[1] * 8
+    dots = as_signed_unit(np.asarray(desc0, np.uint8)) @ as_signed_unit(np.asarray(desc1, np.uint8)).T
+    return torch.from_numpy(np.rint((1.0 - dots) * (bits / 2)).astype(np.float32))
 
 
 def descriptor_distances(desc0: np.ndarray, desc1: np.ndarray, binary: bool) -> torch.Tensor:
@@ -130,30 +139,121 @@ def guided_matches(predicted: np.ndarray, reference_descriptors: np.ndarray, key
     return matches
 
 
-@dataclass(frozen=True)
-class FrontendMatcher:
-    """These matchers behind the tracker's Matcher protocol (slam/matcher.py): M×2 pairs (i_query, i_train).
+def pair_distances(query: np.ndarray, train: np.ndarray, iq: np.ndarray, it: np.ndarray) -> np.ndarray:
+    """Distances of chosen pairs: L2 for unit float descriptors, Hamming (bits) for packed binary ones.
 
-    Binary descriptors are recognised by dtype uint8. max_distance is L2 for unit float descriptors, max_hamming
-    bits for binary ones (the defaults of slam.matcher.NearestNeighbourMatcher, so the two are interchangeable).
+    Float rows are gathered in cache-sized blocks (5× faster than one gather at ~25k pairs of 256-d rows).
+    """
+    if query.dtype == np.uint8:
+        return np.bitwise_count(query[iq] ^ train[it]).sum(axis=1).astype(np.float32)
+    out = np.empty(len(iq), np.result_type(query.dtype, train.dtype))
+    rows = max(1, _PAIR_BLOCK_BYTES // max(1, query.shape[1] * query.itemsize))
+    for start in range(0, len(iq), rows):
+        block = slice(start, start + rows)
+        dots = np.einsum("ij,ij->i", query[iq[block]], train[it[block]])
+        out[block] = np.sqrt(np.maximum(2.0 - 2.0 * dots, 0.0))
+    return out
+
+
+def distance_matrix(query: np.ndarray, train: np.ndarray) -> np.ndarray:
+    """All query×train distances in the units of `pair_distances`, through one matrix product."""
+    if query.dtype == np.uint8:
+        return hamming_distances(query, train).numpy()
+    return np.sqrt(np.maximum(2.0 - 2.0 * (query @ train.T), 0.0))
+
+
+def radius_pairs(query_xy: np.ndarray, train_xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """All (i_query, i_train) with ‖query_xy − train_xy‖ <= radius, through a grid of radius-sized cells."""
+    if len(query_xy) == 0 or len(train_xy) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    cell = max(float(radius), 1.0)
+    span = 1 << 20
+    qc = np.floor(query_xy / cell).astype(np.int64)
+    qkey = qc[:, 0] * span + qc[:, 1]
+    order = np.argsort(qkey, kind="stable")
+    sorted_keys = qkey[order]
+    tc = np.floor(train_xy / cell).astype(np.int64)
+    starts, counts, owners = [], [], []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            key = (tc[:, 0] + dx) * span + tc[:, 1] + dy
+            lo = np.searchsorted(sorted_keys, key, "left")
+            hi = np.searchsorted(sorted_keys, key, "right")
+            starts.append(lo)
+            counts.append(hi - lo)
+            owners.append(np.arange(len(train_xy)))
+    starts, counts, owners = np.concatenate(starts), np.concatenate(counts), np.concatenate(owners)
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    offsets = np.repeat(np.cumsum(counts) - counts, counts)
+    iq = order[np.repeat(starts, counts) + np.arange(total) - offsets]
+    it = np.repeat(owners, counts)
+    near = np.sum((query_xy[iq] - train_xy[it]) ** 2, axis=1) <= radius * radius
+    return iq[near], it[near]
+
+
+def best_per_group(group: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For pairs tagged by `group`: index of each group's smallest distance, that distance, and the second smallest
+    (inf where a group has one pair). Returned for the groups that have pairs, as arrays over those groups."""
+    if len(group) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.float32), np.zeros(0, np.float32)
+    order = np.lexsort((dist, group))
+    g, d = group[order], dist[order]
+    first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    second = first + 1
+    has_second = second < len(g)
+    has_second[has_second] = g[second[has_second]] == g[first[has_second]]
+    d2 = np.full(len(first), np.inf, np.float32)
+    d2[has_second] = d[second[has_second]]
+    return order[first], d[first], d2
+
+
+@dataclass(frozen=True)
+class NearestNeighbourMatcher:
+    """The tracker's matcher (slam.matcher.Matcher): mutual nearest neighbours with Lowe's ratio test, radius-guided
+    and candidate-restricted search. Pairs are M×2 int64 (i_query, i_train).
+
+    Descriptors: N×D unit-norm float32 (L2) or N×32 uint8 packed bits (Hamming), told apart by dtype.
+    max_distance: L2 for unit float descriptors (√2 for orthogonal ones); max_hamming: bits for binary ones.
     """
 
     ratio: float = 0.85
     max_distance: float = 1.0
     max_hamming: int = 64
 
-    def _limit(self, binary: bool) -> float:
-        return float(self.max_hamming) if binary else self.max_distance
+    def _limit(self, descriptors: np.ndarray) -> float:
+        return float(self.max_hamming) if descriptors.dtype == np.uint8 else self.max_distance
 
     def match(self, query: np.ndarray, train: np.ndarray) -> np.ndarray:
-        binary = query.dtype == np.uint8
-        m = match_descriptors(query, train, binary=binary, ratio=self.ratio, max_distance=self._limit(binary))
-        return np.stack([m.index0, m.index1], axis=1)
+        if len(query) == 0 or len(train) == 0:
+            return np.zeros((0, 2), np.int64)
+        D = distance_matrix(query, train)
+        best_t = np.argmin(D, axis=1)
+        rows = np.arange(len(query))
+        d1 = D[rows, best_t]
+        if D.shape[1] > 1:
+            d2 = np.partition(D, 1, axis=1)[:, 1]
+        else:
+            d2 = np.full(len(query), np.inf, np.float32)
+        mutual = np.argmin(D, axis=0)[best_t] == rows
+        ok = mutual & (d1 <= self._limit(query)) & (d1 < self.ratio * d2)
+        return np.stack([rows[ok], best_t[ok]], axis=1).astype(np.int64)
 
     def match_guided(self, query: np.ndarray, query_xy: np.ndarray, train: np.ndarray, train_xy: np.ndarray,
                      radius: float) -> np.ndarray:
         """Each train descriptor (predicted at train_xy) to its best query keypoint within radius, one-to-one."""
-        binary = query.dtype == np.uint8
-        m = guided_matches(train_xy, train, query_xy, query, binary=binary, radius=radius, ratio=self.ratio,
-                           max_distance=self._limit(binary), unique=True)
-        return np.stack([m.index1, m.index0], axis=1)
+        iq, it = radius_pairs(query_xy, train_xy, radius)
+        return self.match_candidates(query, train, iq, it)
+
+    def match_candidates(self, query: np.ndarray, train: np.ndarray, iq: np.ndarray, it: np.ndarray) -> np.ndarray:
+        """Each train descriptor to its best query among the candidate pairs (iq[k], it[k]), one-to-one."""
+        if len(iq) == 0:
+            return np.zeros((0, 2), np.int64)
+        dist = pair_distances(query, train, iq, it)
+        pick, d1, d2 = best_per_group(it, dist)
+        ok = (d1 <= self._limit(query)) & (d1 < self.ratio * d2)
+        iq, it, d1 = iq[pick[ok]], it[pick[ok]], d1[ok]
+        # one map point per keypoint: a keypoint claimed twice keeps the closer descriptor
+        pick, _, _ = best_per_group(iq, d1)
+        return np.stack([iq[pick], it[pick]], axis=1).astype(np.int64)

@@ -17,10 +17,11 @@ class OrbOptions(ExtractorOptions):
     """Scores are OpenCV's Harris responses (≈1e-5…1e-3), so the default threshold keeps every FAST corner.
 
     ORB cannot describe a keypoint closer than its 31-pixel patch allows to the edge; `border` only widens that margin.
-    Like ORB-SLAM (iniThFAST 20, minThFAST 7), a frame that yields fewer than half of top_k corners at fast_threshold
-    is detected again at min_fast_threshold, after stretching its `stretch_percentiles` to 0-255: FAST thresholds are
-    absolute grey levels, and denoised IR from a dark room carries its structure in a few grey levels (std ~7). rBRIEF
-    compares pixel pairs, so the stretch leaves descriptors (and the shipped vocabulary) valid.
+    Like ORB-SLAM (iniThFAST 20, minThFAST 7), a frame that keeps fewer than half of top_k corners at fast_threshold
+    (counted after the border, threshold and radius suppression) is detected again at min_fast_threshold, after
+    stretching its `stretch_percentiles` to 0-255: FAST thresholds are absolute grey levels, and denoised IR from a
+    dark room carries its structure in a few grey levels (std ~7). rBRIEF compares pixel pairs, so the stretch leaves
+    descriptors (and the shipped vocabulary) valid.
     """
 
     detection_threshold: float = 0.0
@@ -54,19 +55,29 @@ class OrbExtractor(Extractor):
 
     def _extract_one(self, image: np.ndarray) -> Features:
         h, w = image.shape
-        keypoints, descriptors = self._orb.detectAndCompute(image, None)
-        if self.options.top_k and len(keypoints) < self.options.top_k // 2:
-            keypoints, descriptors = self._orb_low.detectAndCompute(self._stretched(image), None)
-        if descriptors is None or not keypoints:
+        xy, scores, descriptors = self._detect(self._orb, image)
+        # decide on what survives border, threshold and suppression: FAST's raw count overstates a frame whose
+        # corners cluster (a lit office after clear-ir: 370-690 raw corners, 60-130 survive)
+        if self.options.top_k and len(xy) < self.options.top_k // 2:
+            xy, scores, descriptors = self._detect(self._orb_low, self._stretched(image))
+        if not len(xy):
             return Features.empty(32, True, (w, h))
+        order = np.argsort(-scores, kind="stable")
+        if self.options.top_k:
+            order = order[: self.options.top_k]
+        return Features(xy[order], scores[order], descriptors[order], True, (w, h))
+
+    def _detect(self, orb: cv2.ORB, image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Keypoints (N×2), scores and descriptors of one ORB pass that survive the border, threshold and NMS."""
+        h, w = image.shape
+        keypoints, descriptors = orb.detectAndCompute(image, None)
+        if descriptors is None or not keypoints:
+            return np.zeros((0, 2), np.float32), np.zeros(0, np.float32), np.zeros((0, 32), np.uint8)
         xy = np.array([k.pt for k in keypoints], np.float32)
         scores = np.array([k.response for k in keypoints], np.float32)
         keep = self._border_mask(xy, (w, h)) & (scores > self.options.detection_threshold)
         keep &= self._radius_maxima(xy, scores, (w, h))
-        order = np.argsort(-scores[keep], kind="stable")
-        if self.options.top_k:
-            order = order[: self.options.top_k]
-        return Features(xy[keep][order], scores[keep][order], descriptors[keep][order], True, (w, h))
+        return xy[keep], scores[keep], descriptors[keep]
 
     def _stretched(self, image: np.ndarray) -> np.ndarray:
         """`image` with its stretch percentiles mapped to 0 and 255 (unchanged when it is flat)."""

@@ -6,6 +6,8 @@ it through slam.pipeline.run_recording, the same code as `slam run`, into DIR/ru
 sequence with `slam sim --seed k`, which draws the device's dot pattern, the frame noise and the chassis vibration;
 the path, scene and lighting stay. Besides the frontend rows, the ablation frontend (clear-ir) runs SQ2 again with
 --no-loop and SQ1 again in RGB-D. A frontend whose weights are missing is listed as skipped with the reason.
+The clean-oracle row (off with --no-oracle) tracks the simulator's clean target of every IR frame, ablations
+included: the SLAM's own ceiling, so a failing row tells a denoiser that falls short from a tracker that does.
 
 Outputs: DIR/table.md, table.csv (one row per cell: scene, sequence, light, frontend, variant over the seeds),
 results.json (the bench settings, cells, issue-5 targets and every run with its report), plots/*.png (top views).
@@ -38,7 +40,7 @@ from datasets.sim.trajectories import SEQUENCES
 from datasets.trajectory import read_tum
 from slam.bench_table import RunRecord, csv_text, make_cells, markdown, results_json
 from slam.frontends import FRONTENDS
-from slam.pipeline import FEATURES, RunOptions, check_options
+from slam.pipeline import FEATURES, ORACLE_FRONTEND, RunOptions, check_options
 
 SIM_RECORD = "bench-sim.json"  # beside a rendered sequence: the `slam sim` options it was rendered with
 RUN_RECORD = "bench-run.json"  # beside a run's report: the options it ran with
@@ -72,6 +74,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ablation-frontend", default="clear-ir", choices=list(FRONTENDS), metavar="NAME",
                    help="frontend of the loop-closure (SQ2 --no-loop) and RGB-D (SQ1) rows")
     p.add_argument("--no-ablations", action="store_true", help="only the frontend rows")
+    p.add_argument("--no-oracle", action="store_true",
+                   help=f"leave out the {ORACLE_FRONTEND} row (SLAM on the simulator's clean target: the ceiling)")
     p.add_argument("--sequences", type=Path, default=None, help="rendered-sequence cache (default OUT/sequences)")
 
 
@@ -88,6 +92,7 @@ class Settings:
     max_frames: int | None
     ablation_frontend: str
     ablation_lights: list[str]  # empty: no ablation rows
+    oracle: bool  # add the ORACLE_FRONTEND row (and its ablations)
     run: RunOptions  # the options of the frontend rows (frontend filled per run)
     quick: bool
 
@@ -105,7 +110,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
         decimate=pick("decimate"), max_frames=args.max_frames, ablation_frontend=args.ablation_frontend,
         ablation_lights=[] if args.no_ablations else [l for l in (preset["ablation_lights"] or args.lights)
                                                        if l in args.lights],
-        run=RunOptions(features=args.features, mode=args.mode, resize=pick("resize"), threads=args.threads),
+        oracle=not args.no_oracle, run=RunOptions(features=args.features, mode=args.mode, resize=pick("resize"), threads=args.threads),
         quick=args.quick)
     if settings.seeds < 1:
         raise InputError(f"--seeds must be >= 1, got {settings.seeds}")
@@ -133,6 +138,15 @@ class Sequence:
         return f"{self.scene}_{self.seq}_{self.light}_seed{self.seed}"
 
 
+def ablation_frontends(settings: Settings) -> list[str]:
+    return [settings.ablation_frontend] + ([ORACLE_FRONTEND] if settings.oracle else [])
+
+
+def frontend_choice(frontend: str):
+    """The slam.frontends choice a bench row runs with (the oracle reads IR1, like raw-ir, then swaps the image)."""
+    return FRONTENDS["raw-ir" if frontend == ORACLE_FRONTEND else frontend]
+
+
 @dataclass(frozen=True)
 class PlannedRun:
     sequence: Sequence
@@ -144,7 +158,7 @@ class PlannedRun:
         return self.frontend if self.variant == "main" else f"{self.frontend}_{self.variant}"
 
     def options(self, base: RunOptions) -> RunOptions:
-        return replace(base, frontend=self.frontend, loop_closure=self.variant != "no-loop",
+        return replace(base, frontend=frontend_choice(self.frontend).name, loop_closure=self.variant != "no-loop",
                        mode="rgbd" if self.variant == "rgbd" else base.mode)
 
 
@@ -157,11 +171,14 @@ def plan(settings: Settings) -> list[PlannedRun]:
                 for seed in range(settings.seeds):
                     s = Sequence(scene, seq, light, seed)
                     runs += [PlannedRun(s, f, "main") for f in settings.frontends]
+                    if settings.oracle:
+                        runs.append(PlannedRun(s, ORACLE_FRONTEND, "main"))
                     if light in settings.ablation_lights:
-                        if seq == "sq2":
-                            runs.append(PlannedRun(s, settings.ablation_frontend, "no-loop"))
-                        if seq == "sq1" and settings.run.mode != "rgbd":
-                            runs.append(PlannedRun(s, settings.ablation_frontend, "rgbd"))
+                        for f in ablation_frontends(settings):
+                            if seq == "sq2":
+                                runs.append(PlannedRun(s, f, "no-loop"))
+                            if seq == "sq1" and settings.run.mode != "rgbd":
+                                runs.append(PlannedRun(s, f, "rgbd"))
     return runs
 
 
@@ -238,7 +255,7 @@ def build_denoisers(frontends: list[str]) -> tuple[dict[str, Preprocessing], dic
 
     built, skipped = {}, {}
     for f in dict.fromkeys(frontends):
-        name = FRONTENDS[f].denoiser
+        name = frontend_choice(f).denoiser
         path = default_weights_path(name) if name in MODELS else None
         if path is not None and not path.is_file():
             skipped[f] = f"no weights: {path} not found (train with `slam train-denoiser --model {name}`)"
@@ -257,7 +274,7 @@ def _tracked_camera(bag: Path, frontend: str):
     from slam.frontends import camera_for
 
     with open_recording(bag) as rec:
-        return camera_for(FRONTENDS[frontend], rec.rig, str(bag))[1]
+        return camera_for(frontend_choice(frontend), rec.rig, str(bag))[1]
 
 
 def write_plots(settings: Settings, records: list[RunRecord]) -> list[str]:
@@ -318,7 +335,7 @@ def execute(settings: Settings, preprocessing: dict[str, Preprocessing], skipped
     """Render and run everything planned (reusing what is done); stops at Ctrl-C with counts["interrupted"] set."""
     from slam.pipeline import run_recording
 
-    color = any(FRONTENDS[f].stream == "color" for f in settings.frontends if f not in skipped)
+    color = any(frontend_choice(f).stream == "color" for f in settings.frontends if f not in skipped)
     records: list[RunRecord] = []
     bags: dict[Sequence, Path] = {}
     bar = tqdm(plan(settings), desc="bench", unit="run", disable=None, file=sys.stderr)
@@ -333,7 +350,7 @@ def execute(settings: Settings, preprocessing: dict[str, Preprocessing], skipped
             if planned.frontend in skipped:
                 records.append(replace(record, reason=skipped[planned.frontend]))
                 continue
-            if options.mode == "rgbd" and FRONTENDS[planned.frontend].stream != "ir":
+            if options.mode == "rgbd" and frontend_choice(planned.frontend).stream != "ir":
                 records.append(replace(record, reason="n/a: RGB-D uses the depth aligned to IR1, so IR frontends only"))
                 continue
             if s not in bags:
@@ -345,12 +362,13 @@ def execute(settings: Settings, preprocessing: dict[str, Preprocessing], skipped
                 counts["sequences_reused" if cached else "sequences_rendered"] += 1
                 bags[s] = bag
             pre = preprocessing[planned.frontend]
-            made = run_record(options, bags[s], pre.weights_sha256)
+            oracle = planned.frontend == ORACLE_FRONTEND
+            made = run_record(options, bags[s], pre.weights_sha256) | ({"oracle": True} if oracle else {})
             report = finished(settings.out / run_dir, made)
             if report is None:
                 atomic_write_text(settings.out / run_dir / RUN_RECORD, json.dumps(made, indent=2) + "\n")
                 result = run_recording(bags[s], settings.out / run_dir, options, denoiser=pre.denoiser,
-                                       leave_progress=False)
+                                       leave_progress=False, oracle_truth=bags[s].parent / "truth" if oracle else None)
                 if result.interrupted:
                     counts["interrupted"] = True
                     break
@@ -376,8 +394,8 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(settings.run.threads)
     settings.out.mkdir(parents=True, exist_ok=True)
-    preprocessing, skipped = build_denoisers(settings.frontends + ([settings.ablation_frontend]
-                                                                   if settings.ablation_lights else []))
+    preprocessing, skipped = build_denoisers(settings.frontends + ([ORACLE_FRONTEND] if settings.oracle else [])
+                                             + ([settings.ablation_frontend] if settings.ablation_lights else []))
     counts = {"runs_run": 0, "runs_reused": 0, "sequences_rendered": 0, "sequences_reused": 0, "interrupted": False}
     records = execute(settings, preprocessing, skipped, counts)
     if not records:
@@ -392,10 +410,10 @@ def run(args: argparse.Namespace) -> int:
              "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(settings).items() if k != "run"}
              | {"run": asdict(settings.run)}}
     text = markdown(cells, _header(settings, argv, wall, counts, load, weights), settings.seqs, settings.lights,
-                    settings.ablation_frontend, plots)
+                    ablation_frontends(settings), plots)
     atomic_write_text(settings.out / "table.md", text)
     atomic_write_text(settings.out / "table.csv", csv_text(cells))
-    atomic_write_text(settings.out / "results.json", results_json(bench, records, cells, settings.ablation_frontend))
+    atomic_write_text(settings.out / "results.json", results_json(bench, records, cells, ablation_frontends(settings)))
     print(f"bench: {counts['runs_run']} runs run, {counts['runs_reused']} reused, "
           f"{sum(r.status == 'skipped' for r in records)} skipped in {wall / 60:.1f} min; "
           f"tables in {settings.out}/ (table.md, table.csv, results.json), plots in {settings.out / 'plots'}/")

@@ -155,7 +155,9 @@ def _verdict(checks: list[bool]) -> str:
     return "not measured" if not checks else ("met" if all(checks) else "not met")
 
 
-def targets(cells: list[Cell], ablation_frontend: str) -> list[Target]:
+def targets(cells: list[Cell], ablation_frontends: list[str]) -> list[Target]:
+    """The issue's targets; the loop-closure one once per ablation frontend (the oracle's says whether the SLAM
+    itself gains from loop closure, the clear-ir one whether it does on denoised IR)."""
     ran = [c for c in cells if c.status != "skipped"]
     main = [c for c in ran if c.variant == "main"]
 
@@ -177,17 +179,19 @@ def targets(cells: list[Cell], ablation_frontend: str) -> list[Target]:
         Target("CLEAR-IR initialises and tracks on every sequence", _verdict([not c.failed for c in clear]),
                f"fails on: {where([c for c in clear if c.failed])}" if clear else "no clear-ir run"),
     ]
-    pairs = []
-    for c in ran:
-        if c.variant == "no-loop" and c.frontend == ablation_frontend and c.seq == "sq2":
-            on = next((m for m in main if (m.scene, m.seq, m.light, m.frontend, m.mode)
-                       == (c.scene, c.seq, c.light, c.frontend, c.mode)), None)
-            if on is not None and on.status == "ok" and c.status == "ok":
-                pairs.append((on, c))
-    out.append(Target(f"loop closure lowers SQ2's RMSE against --no-loop ({ablation_frontend})",
-                      _verdict([on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs]),
-                      "; ".join(f"{on.scene} {on.light.upper()}: {on.ate_rmse_mean:.3f} vs {off.ate_rmse_mean:.3f} m, "
-                                f"{on.loops_accepted} loops accepted" for on, off in pairs) or "no scored pair"))
+    for frontend in ablation_frontends:
+        pairs = []
+        for c in ran:
+            if c.variant == "no-loop" and c.frontend == frontend and c.seq == "sq2":
+                on = next((m for m in main if (m.scene, m.seq, m.light, m.frontend, m.mode)
+                           == (c.scene, c.seq, c.light, c.frontend, c.mode)), None)
+                if on is not None and on.status == "ok" and c.status == "ok":
+                    pairs.append((on, c))
+        out.append(Target(f"loop closure lowers SQ2's RMSE against --no-loop ({frontend})",
+                          _verdict([on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs]),
+                          "; ".join(f"{on.scene} {on.light.upper()}: {on.ate_rmse_mean:.3f} vs "
+                                    f"{off.ate_rmse_mean:.3f} m, {on.loops_accepted} loops accepted"
+                                    for on, off in pairs) or "no scored pair"))
     rgbd = [c for c in ran if c.frontend == "clear-ir" and c.seq == "sq1" and c.light == "ell" and c.mode == "rgbd"]
     out.append(Target("RGB-D RMSE <= 1% of path length on SQ1 ELL with CLEAR-IR",
                       _verdict([c.status == "ok" and c.ate_percent_of_path <= 1.0 for c in rgbd]),
@@ -205,8 +209,8 @@ def _column(seq: str, light: str) -> str:
     return f"{seq.upper()} {light.upper()}"
 
 
-def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list[str], ablation_frontend: str,
-             plots: list[str]) -> str:
+def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list[str],
+             ablation_frontends: list[str], plots: list[str]) -> str:
     """table.md: the header lines, one Table-2 layout per scene, the ablations, the targets and the plots."""
     lines = ["# slam bench: Table 2 on simulator sequences", "", *header, "",
              "Entries: ATE RMSE in metres (Sim(3)-aligned for monocular, SE(3) for RGB-D), mean ± sample std over "
@@ -238,25 +242,25 @@ def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list
             skipped = {c.reason for c in main.values() if c.frontend == f and c.status == "skipped"}
             notes += [f"- {f} skipped: {reason}" for reason in sorted(skipped)]
         lines += ["", *notes, ""] if notes else [""]
-    ablations = [c for c in cells if c.frontend == ablation_frontend and c.variant != "main"]
+    ablations = [c for c in cells if c.frontend in ablation_frontends and c.variant != "main"]
     if ablations:
-        lines += [f"## Loop closure and RGB-D ({ablation_frontend})", "",
-                  "| scene | sequence | variant | ATE RMSE (m) | % of path | loops accepted / rejected |",
-                  "| --- | --- | --- | --- | --- | --- |"]
-        by_key = {(c.scene, c.seq, c.light, c.variant): c for c in cells if c.frontend == ablation_frontend}
+        lines += [f"## Loop closure and RGB-D ({', '.join(ablation_frontends)})", "",
+                  "| scene | sequence | frontend | variant | ATE RMSE (m) | % of path | loops accepted / rejected |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        by_key = {(c.scene, c.seq, c.light, c.frontend, c.variant): c for c in cells if c.frontend in ablation_frontends}
         for a in ablations:
-            base = by_key.get((a.scene, a.seq, a.light, "main"))
+            base = by_key.get((a.scene, a.seq, a.light, a.frontend, "main"))
             for c in (base, a):
                 if c is None:
                     continue
                 label = c.mode + (", --no-loop" if c.variant == "no-loop" else "")
                 seeds = f"{len(c.seeds)} seed" + ("s" if len(c.seeds) > 1 else "")
                 pct = f"{c.ate_percent_of_path:.1f}%" if c.ate_percent_of_path is not None else ""
-                lines.append(f"| {c.scene} | {_column(c.seq, c.light)} | {label} ({seeds}) | {c.text()} | {pct} | "
-                             f"{c.loops_accepted} / {c.loops_rejected} |")
+                lines.append(f"| {c.scene} | {_column(c.seq, c.light)} | {c.frontend} | {label} ({seeds}) | "
+                             f"{c.text()} | {pct} | {c.loops_accepted} / {c.loops_rejected} |")
         lines.append("")
     lines += ["## Targets (issue 5)", ""]
-    lines += [f"- **{t.verdict}**: {t.claim} ({t.detail})" for t in targets(cells, ablation_frontend)]
+    lines += [f"- **{t.verdict}**: {t.claim} ({t.detail})" for t in targets(cells, ablation_frontends)]
     if plots:
         lines += ["", "## Trajectories (top view, x-z of the first ground-truth camera)", ""]
         lines += [f"![{p}]({p})" for p in plots]
@@ -278,7 +282,7 @@ def csv_text(cells: list[Cell]) -> str:
     return buffer.getvalue()
 
 
-def results_json(bench: dict, records: list[RunRecord], cells: list[Cell], ablation_frontend: str) -> str:
+def results_json(bench: dict, records: list[RunRecord], cells: list[Cell], ablation_frontends: list[str]) -> str:
     return json.dumps({"bench": bench, "cells": [asdict(c) | {"entry": c.text()} for c in cells],
-                       "targets": [asdict(t) for t in targets(cells, ablation_frontend)],
+                       "targets": [asdict(t) for t in targets(cells, ablation_frontends)],
                        "runs": [asdict(r) for r in records]}, indent=2) + "\n"

@@ -3,7 +3,8 @@
 `slam run` is this function behind a command line; `slam bench` calls it once per (sequence, frontend, seed).
 Into `out`: trajectory.tum (every tracked frame), keyframes.tum, report.json / report.md and, with ground truth,
 ATE and RPE in the report. Ctrl-C stops reading and the outputs of the frames processed so far are still written
-(the report says interrupted). Only what a real D455 bag carries is used: simulator truth is never read.
+(the report says interrupted). Only what a real D455 bag carries is used: simulator truth is read only for the
+benchmark's oracle row (`oracle_truth`), which `slam run` cannot ask for.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ from slam.frontends import FRONTENDS, camera_for, frame_image
 from slam.run_report import Accuracy, RunReport
 
 FEATURES = ("orb", "superpoint", "xfeat")
+ORACLE_FRONTEND = "clean-oracle"  # `slam bench` only: the simulator's clean target in place of the preprocessing
 VOCABULARY_DIR = Path(__file__).resolve().parent / "vocabularies"  # shipped place-recognition vocabularies
 
 
@@ -97,12 +99,22 @@ def _vocabulary(options: RunOptions):
     return Vocabulary.load(path), "on"
 
 
-def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None,
-                  leave_progress: bool = True) -> RunReport:
+def _oracle_image(truth, index: int, camera) -> np.ndarray:
+    clean = truth.clean(index)
+    if clean.shape != (camera.height, camera.width):
+        clean = cv2.resize(clean, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+    return clean
+
+
+def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, leave_progress: bool = True,
+                  oracle_truth: Path | None = None) -> RunReport:
     """Run SLAM over `bag` into `out` and return the report (also written there as report.json / report.md).
 
     `denoiser` reuses an already built preprocessing model (a benchmark builds each once); by default the one of
     `options.frontend` is built here. `leave_progress=False` clears the per-frame bar when the run ends.
+    `oracle_truth` (a `slam sim` truth folder; `slam bench` only, never `slam run`) feeds the tracker the clean
+    target of each IR frame instead of the preprocessed one: an upper bound that tells a denoiser's failure from
+    the SLAM's own; the report names the frontend ORACLE_FRONTEND.
     """
     check_options(options)
     choice = FRONTENDS[options.frontend]
@@ -117,6 +129,13 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None,
     with open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
                         color_topic=options.color_topic) as rec:
         camera, T_ir1_cam = camera_for(choice, rec.rig, str(bag))
+        truth = None
+        if oracle_truth is not None:
+            from datasets.sim.truth import TruthReader
+
+            if choice.stream != "ir":
+                raise InputError(f"{ORACLE_FRONTEND}: the clean target is in IR1, so it needs an IR frontend")
+            truth = TruthReader(oracle_truth)
         if denoiser is None:
             denoiser = make_denoiser(choice.denoiser, weights=options.weights)
         extractor = make_extractor(options.features, weights=options.feature_weights, top_k=options.top_k)
@@ -162,7 +181,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None,
                 if depth is not None and options.resize != 1.0:
                     depth = cv2.resize(depth, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
                 t0 = time.perf_counter()
-                clean = denoiser(image)
+                clean = denoiser(image) if truth is None else _oracle_image(truth, frame.index, camera)
                 t1 = time.perf_counter()
                 features = extractor.extract(clean)
                 t2 = time.perf_counter()
@@ -197,9 +216,11 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None,
         write_tum(out / "keyframes.tum", slam.keyframe_trajectory())
         stats = slam.stats
         report = RunReport(
-            bag=str(bag), frontend=options.frontend, features=options.features, mode=options.mode, frames=n,
+            bag=str(bag), frontend=options.frontend if truth is None else ORACLE_FRONTEND, features=options.features,
+            mode=options.mode, frames=n,
             tracked=stats.n_tracked, keyframes=stats.n_keyframes, map_points=stats.n_map_points,
             initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
+            reinitialisations=stats.n_reinitialisations,
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
             interrupted=interrupted, latency_ms=stage_stats(latency),
             accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None)

@@ -50,6 +50,7 @@ class RunReport:
     loops_rejected: int
     loop_closure: str  # "on", or why it is off
     interrupted: bool
+    reinitialisations: int = 0  # mapping restarted after a loss that relocalisation could not mend
     latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
     accuracy: Accuracy | None = None
 
@@ -75,7 +76,12 @@ class RunReport:
         return text
 
     def to_json(self) -> str:
-        d = asdict(self)
+        d = {}
+        for key, value in asdict(self).items():  # re-initialisations listed beside the other ways of losing track
+            if key != "reinitialisations":
+                d[key] = value
+            if key == "relocalisations":
+                d["reinitialisations"] = self.reinitialisations
         d["dni"], d["tracked_share"] = self.dni, self.tracked_share
         return json.dumps(d, indent=2) + "\n"
 
@@ -88,7 +94,8 @@ class RunReport:
                  f"| initialisation | {'DNI' if self.dni else f'frame {self.initialised_at_frame}'} |",
                  f"| tracked | {self.tracked} ({self.tracked_share:.1%}) |",
                  f"| keyframes / map points | {self.keyframes} / {self.map_points} |",
-                 f"| lost / relocalised | {self.lost} / {self.relocalisations} |",
+                 f"| lost / relocalised / re-initialised | {self.lost} / {self.relocalisations} / "
+                 f"{self.reinitialisations} |",
                  f"| loop closure | {self.loop_closure}: {self.loops_accepted} accepted, {self.loops_rejected} rejected |"]
         if self.accuracy is not None and not self.dni:
             a = self.accuracy

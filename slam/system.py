@@ -25,12 +25,12 @@ from slam.map import Keyframe, Map
 from slam.matcher import Matcher, NearestNeighbourMatcher
 from slam.place_recognition import KeyframeDatabase
 from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
-from slam.tracking import FrameEstimate, Tracker
+from slam.tracking import FrameEstimate, Tracker, image_fixed_keypoints
 from slam.two_view import TwoViewOptions, TwoViewReconstruction, reconstruct
 from slam.vocabulary import Vocabulary
 
 MODES = ("mono", "rgbd")
-TRACKER_STAGES = ("local_map", "match", "pnp", "refine", "search_local_map", "keyframe_decision")
+TRACKER_STAGES = ("image_fixed", "local_map", "match", "pnp", "refine", "search_local_map", "keyframe_decision")
 
 
 @dataclass
@@ -92,6 +92,7 @@ class Slam:
         self._n_relocalisations = 0
         self._n_reinitialisations = 0
         self._last_index = -1
+        self._previous_features: Features | None = None  # of the frame before, for image-fixed keypoints
         self._anchor: _LossAnchor | None = None
         self._initialised_at: float | None = None
         self._database: KeyframeDatabase | None = None
@@ -115,6 +116,7 @@ class Slam:
             result = self._track(index, t, features, kp_depth)
         else:
             result = self._relocalise(index, t, features, kp_depth)
+        self._previous_features = features
         if result.state is TrackingState.LOST:
             self._n_lost += 1
         for stage, ms in result.latency_ms.items():
@@ -268,6 +270,13 @@ class Slam:
             self._init_ref = _InitReference(index, t, features)
             self.init_failure = f"{len(pairs)} matches with the reference frame, need {c.init_min_matches}"
             return self._not_initialised(t, len(pairs), {})
+        # pairs that kept their pixel carry no parallax, and the projector's pattern gives many: they only vote for
+        # "no motion" (slam/tracking.py)
+        moved = np.linalg.norm(features.keypoints[pairs[:, 0]] - ref.features.keypoints[pairs[:, 1]], axis=1)
+        pairs = pairs[moved >= c.fixed_pattern_px]
+        if len(pairs) < c.init_min_matches:
+            self.init_failure = f"{len(pairs)} matches moved in the image since the reference, need {c.init_min_matches}"
+            return self._not_initialised(t, len(pairs), {})
         x_ref = ref.features.keypoints[pairs[:, 1]]
         x_cur = features.keypoints[pairs[:, 0]]
         recon, reason = reconstruct(self.K, x_ref, x_cur, TwoViewOptions(
@@ -353,9 +362,13 @@ class Slam:
             return self._lost(index, t, features, None, {})
         moving = self._velocity is not None
         T_pred = self._last_T @ self._velocity if moving else self._last_T
+        t0 = time.perf_counter()
+        fixed = None if self._previous_features is None else image_fixed_keypoints(
+            self._previous_features, features, self.matcher, c.fixed_pattern_px)
+        t1 = time.perf_counter()
         est = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
-                                  c.search_radius_no_motion)
-        lat = dict(est.latency_ms)
+                                  c.search_radius_no_motion, image_fixed=fixed)
+        lat = {"image_fixed": (t1 - t0) * 1e3, **est.latency_ms}
         if est.n_inliers < c.min_tracked:
             return self._lost(index, t, features, est, lat)
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
@@ -433,8 +446,9 @@ class Slam:
         t0 = time.perf_counter()
         kf = self.map.add_keyframe(index, t, est.T_world_cam, features, kp_depth)
         self.map.add_observations(kf, est.keypoints, est.point_ids)
-        if kp_depth is not None:
-            new = np.flatnonzero((kf.point_ids < 0) & (kp_depth > 0))
+        if kp_depth is not None:  # image-fixed keypoints that were outvoted would only give the map more of them
+            new = np.flatnonzero((kf.point_ids < 0) & (kp_depth > 0)
+                                 & (True if est.image_fixed is None else ~est.image_fixed))
             X = transform(kf.T_world_cam, backproject(self.K, features.keypoints[new].astype(np.float64),
                                                       kp_depth[new]))
             self.map.add_points(kf, new, X)

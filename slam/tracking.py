@@ -4,6 +4,12 @@ Per frame (ORB-SLAM's Tracking, Mur-Artal et al. 2015, Sec. V): project the loca
 best covisible keyframes) into the predicted pose, guided matching within a radius, PnP RANSAC, motion-only BA, then a
 second, tighter search of the local map from the refined pose and a final motion-only BA. All per-point work is
 vectorised; the only loops are over the few passes.
+
+The D455's projector is rigid with the camera, so what it paints (dots, the residue a denoiser leaves of them, the
+edge of its field) stays where it was in the image whatever the camera does; such matches support "no motion" on
+every frame. Keypoints that match a keypoint of the previous frame at the same pixel are marked image-fixed; when
+many of the PnP inliers are, the other matches get a PnP of their own, and their motion wins if enough of them agree:
+a camera that really stood still leaves only stray matches moving, and those do not agree on a pose.
 """
 from __future__ import annotations
 
@@ -27,10 +33,21 @@ class FrameEstimate:
     point_ids: np.ndarray
     n_matches: int
     latency_ms: dict[str, float] = field(default_factory=dict)
+    image_fixed: np.ndarray | None = None  # per keypoint, when the image-fixed matches were outvoted: which they were
 
     @property
     def n_inliers(self) -> int:
         return len(self.keypoints)
+
+
+def image_fixed_keypoints(previous: Features, current: Features, matcher: Matcher, px: float) -> np.ndarray:
+    """Per keypoint of `current`: True where `previous` has a matching keypoint (descriptor threshold and ratio
+    test) within `px` pixels of it."""
+    pairs = matcher.match_guided(current.descriptors, current.keypoints, previous.descriptors,
+                                 previous.keypoints.astype(np.float64), px)
+    fixed = np.zeros(len(current), bool)
+    fixed[pairs[:, 0]] = True
+    return fixed
 
 
 class Tracker:
@@ -49,18 +66,23 @@ class Tracker:
             self._cache_key = key
         return self._local[self.map.points.alive[self._local]]
 
-    def _search(self, features: Features, T_world_cam: np.ndarray, pids: np.ndarray,
-                radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Guided matches (keypoint index, point id) of the visible points, and the visible ids."""
+    def _search(self, features: Features, T_world_cam: np.ndarray, pids: np.ndarray, radius: float,
+                among: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Guided matches (keypoint index, point id) of the visible points, and the visible ids; `among`: only
+        these keypoint indices may match."""
         P = self.map.points
         ok, uv = visible_mask(self.K, features.image_size, T_world_cam, P.position[pids], P.normal[pids],
                               self.config.max_view_angle_deg)
         vis = pids[ok]
-        pairs = self.matcher.match_guided(features.descriptors, features.keypoints, P.descriptor[vis], uv[ok], radius)
-        return pairs[:, 0], vis[pairs[:, 1]], vis
+        keys = np.arange(len(features)) if among is None else among
+        pairs = self.matcher.match_guided(features.descriptors[keys], features.keypoints[keys], P.descriptor[vis],
+                                          uv[ok], radius)
+        return keys[pairs[:, 0]], vis[pairs[:, 1]], vis
 
-    def track(self, features: Features, T_pred: np.ndarray, ref: Keyframe, radius: float) -> FrameEstimate:
-        """Pose of a frame near T_pred, tracked against the local map of `ref`."""
+    def track(self, features: Features, T_pred: np.ndarray, ref: Keyframe, radius: float,
+              image_fixed: np.ndarray | None = None) -> FrameEstimate:
+        """Pose of a frame near T_pred, tracked against the local map of `ref`; given the keypoints' `image_fixed`
+        mask (image_fixed_keypoints), those matches are not allowed to outvote the ones that moved."""
         c, P = self.config, self.map.points
         lat: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -75,11 +97,29 @@ class Tracker:
         t2 = time.perf_counter()
         uv = features.keypoints.astype(np.float64)
         T_pnp, pnp_inliers = pnp_ransac(self.K, P.position[pt], uv[kp], c.pnp_reprojection_px, c.pnp_iterations)
-        start = T_pnp if T_pnp is not None and pnp_inliers.sum() >= 10 else T_pred
+        fixed = (image_fixed is not None and T_pnp is not None
+                 and image_fixed[kp][pnp_inliers].mean() >= c.fixed_pattern_share)
+        if fixed:  # the moved keypoints alone, searched as widely as after a loss of the motion model
+            moved = np.flatnonzero(~image_fixed)
+            kp_m, pt_m, _ = self._search(features, T_pred, pids, max(radius, c.search_radius_no_motion), among=moved)
+            if len(kp_m) < c.min_tracked:  # a fast turn: unguided, as above
+                pairs = self.matcher.match(features.descriptors[moved], P.descriptor[pids])
+                kp_m, pt_m = moved[pairs[:, 0]], pids[pairs[:, 1]]
+            T_moved, moved_inliers = pnp_ransac(self.K, P.position[pt_m], uv[kp_m], c.pnp_reprojection_px,
+                                                c.pnp_iterations)
+            fixed = T_moved is not None and moved_inliers.sum() >= c.fixed_pattern_min_inliers
+            if fixed:
+                kp, pt, T_pnp, pnp_inliers = kp_m, pt_m, T_moved, moved_inliers
+        start = T_pred
+        if T_pnp is not None and pnp_inliers.sum() >= 10:  # refine on the consensus alone: a large block of
+            start, kp, pt = T_pnp, kp[pnp_inliers], pt[pnp_inliers]  # outliers can pull Gauss-Newton into its basin
         t3 = time.perf_counter()
         T, inl = refine_pose(self.K, start, P.position[pt], uv[kp], c.pixel_sigma)
         t4 = time.perf_counter()
         kp2, pt2, visible = self._search(features, T, pids, c.refine_radius)
+        if fixed:  # the second search must not bring the image-fixed matches back
+            moved = ~image_fixed[kp2]
+            kp2, pt2 = kp2[moved], pt2[moved]
         if len(kp2) >= max(inl.sum(), 6):
             T, inl2 = refine_pose(self.K, T, P.position[pt2], uv[kp2], c.pixel_sigma)
             kp, pt, inl = kp2, pt2, inl2
@@ -88,7 +128,7 @@ class Tracker:
         t5 = time.perf_counter()
         lat.update(local_map=(t1 - t0) * 1e3, match=(t2 - t1) * 1e3, pnp=(t3 - t2) * 1e3, refine=(t4 - t3) * 1e3,
                    search_local_map=(t5 - t4) * 1e3)
-        return FrameEstimate(T, kp[inl], pt[inl], len(kp), lat)
+        return FrameEstimate(T, kp[inl], pt[inl], len(kp), lat, image_fixed=image_fixed if fixed else None)
 
     def relocalise(self, features: Features, candidates: list[Keyframe]) -> tuple[FrameEstimate, Keyframe] | None:
         """Match the frame against each candidate keyframe's points, PnP, then track that keyframe's local map."""

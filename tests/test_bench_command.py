@@ -13,7 +13,7 @@ from datasets.trajectory import Trajectory
 from slam import bench_command as bench
 from slam.bench_plot import COLOURS, Track, draw_top_view
 from slam.bench_table import RunRecord, make_cell, markdown, targets
-from slam.pipeline import RunOptions
+from slam.pipeline import ORACLE_FRONTEND, RunOptions
 from slam.run_report import Accuracy, RunReport
 
 
@@ -63,13 +63,13 @@ def test_seeds_pool_into_mean_sample_std_and_frame_weighted_latency():
 def test_targets_compare_loop_closure_against_no_loop():
     on = make_cell([record(0, report(rmse=0.1, loops=2), seq="sq2")])
     off = make_cell([record(0, report(rmse=0.3), seq="sq2", variant="no-loop")])
-    verdicts = {t.claim: t for t in targets([on, off], "clear-ir")}
+    verdicts = {t.claim: t for t in targets([on, off], ["clear-ir"])}
     loop = next(t for claim, t in verdicts.items() if "loop closure" in claim)
     assert loop.verdict == "met" and "0.100 vs 0.300" in loop.detail
     worse = make_cell([record(0, report(rmse=0.05), seq="sq2", variant="no-loop")])
-    assert next(t for t in targets([on, worse], "clear-ir") if "loop closure" in t.claim).verdict == "not met"
-    text = markdown([on, off], [], ["sq2"], ["ell"], "clear-ir", [])
-    assert "| test-office | SQ2 ELL | mono, --no-loop (1 seed) | 0.300 (80%) |" in text
+    assert next(t for t in targets([on, worse], ["clear-ir"]) if "loop closure" in t.claim).verdict == "not met"
+    text = markdown([on, off], [], ["sq2"], ["ell"], ["clear-ir"], [])
+    assert "| test-office | SQ2 ELL | clear-ir | mono, --no-loop (1 seed) | 0.300 (80%) |" in text
 
 
 def parse(*argv) -> argparse.Namespace:
@@ -83,10 +83,15 @@ def test_quick_plan_covers_table_2_and_the_ablations(tmp_path):
     runs = bench.plan(s)
     assert s.run.resize == 1.0 and s.seeds == 1 and s.scenes == ["test-office"]
     main = {(r.sequence.seq, r.sequence.light, r.frontend) for r in runs if r.variant == "main"}
-    assert len(main) == 3 * 2 * 4 and len(runs) == len(main) + 2
+    assert len(main) == 3 * 2 * (4 + 1) and len(runs) == len(main) + 4  # four frontends and the oracle
+    assert {f for _, _, f in main} == {"raw-ir", "ir-classical", "clear-ir", "rgb", ORACLE_FRONTEND}
     extra = {(r.sequence.seq, r.sequence.light, r.variant, r.frontend) for r in runs if r.variant != "main"}
-    assert extra == {("sq2", "ell", "no-loop", "clear-ir"), ("sq1", "ell", "rgbd", "clear-ir")}
-    assert [r.options(s.run).mode for r in runs if r.variant == "rgbd"] == ["rgbd"]
+    assert extra == {("sq2", "ell", "no-loop", f) for f in ("clear-ir", ORACLE_FRONTEND)} | {
+        ("sq1", "ell", "rgbd", f) for f in ("clear-ir", ORACLE_FRONTEND)}
+    assert [r.options(s.run).mode for r in runs if r.variant == "rgbd"] == ["rgbd", "rgbd"]
+    assert {r.options(s.run).frontend for r in runs if r.frontend == ORACLE_FRONTEND} == {"raw-ir"}
+    assert not [r for r in bench.plan(bench.settings_from(parse("--out", tmp_path, "--quick", "--no-oracle")))
+                if r.frontend == ORACLE_FRONTEND]
     assert not [r for r in runs if r.variant == "no-loop" and r.options(s.run).loop_closure]
     assert bench.settings_from(parse("--out", tmp_path, "--quick", "--seeds", "2", "--resize", "1")).seeds == 2
 
@@ -155,9 +160,9 @@ def tiny_bench(tmp_path_factory):
 def test_tiny_bench_tables_match_the_run_reports(tiny_bench):
     out = tiny_bench
     rows = {r["frontend"]: r for r in csv.DictReader((out / "table.csv").open())}
-    assert set(rows) == {"raw-ir", "ir-classical", "zero-dce"}
+    assert set(rows) == {"raw-ir", "ir-classical", "zero-dce", ORACLE_FRONTEND}
     table = (out / "table.md").read_text()
-    for frontend in ("raw-ir", "ir-classical"):
+    for frontend in ("raw-ir", "ir-classical", ORACLE_FRONTEND):
         row = rows[frontend]
         rep = json.loads((out / "runs" / "test-office_fb_ell_seed0" / frontend / "report.json").read_text())
         assert rep["frames"] == 8 and int(row["runs"]) == 1
@@ -165,6 +170,8 @@ def test_tiny_bench_tables_match_the_run_reports(tiny_bench):
         assert float(row["preprocess_ms_mean"]) == pytest.approx(rep["latency_ms"]["preprocess"]["mean"])
         if rep["dni"]:
             assert row["status"] == "dni" and row["entry"] == "DNI" and row["ate_rmse_mean"] == ""
+        elif rep["accuracy"] is None:
+            assert row["status"] == "no-ate" and row["ate_rmse_mean"] == ""
         else:
             assert float(row["ate_rmse_mean"]) == pytest.approx(rep["accuracy"]["ate_rmse"])
         assert f"| {frontend} | {row['entry']} |" in table
@@ -172,7 +179,11 @@ def test_tiny_bench_tables_match_the_run_reports(tiny_bench):
     assert "zero-dce skipped: no weights:" in table and "missing-zero-dce.pt" in table
     assert not (out / "runs" / "test-office_fb_ell_seed0" / "zero-dce").exists()
     results = json.loads((out / "results.json").read_text())
-    assert results["bench"]["runs_run"] == 2 and results["bench"]["sequences_rendered"] == 1
+    assert results["bench"]["runs_run"] == 3 and results["bench"]["sequences_rendered"] == 1
+    oracle = json.loads((out / "runs" / "test-office_fb_ell_seed0" / ORACLE_FRONTEND / "report.json").read_text())
+    raw = json.loads((out / "runs" / "test-office_fb_ell_seed0" / "raw-ir" / "report.json").read_text())
+    assert oracle["frontend"] == ORACLE_FRONTEND and oracle["bag"] == raw["bag"]
+    assert oracle["initialised_at_frame"] is not None  # the clean target carries the scene even at ELL
     assert [r["report"] for r in results["runs"] if r["frontend"] == "raw-ir"][0] == json.loads(
         (out / "runs" / "test-office_fb_ell_seed0" / "raw-ir" / "report.json").read_text())
     plot = cv2.imread(str(out / "plots" / "test-office_fb_ell_seed0.png"))
@@ -185,12 +196,12 @@ def test_rerun_resumes_skipping_finished_runs_and_the_cached_sequence(tiny_bench
     before = {f: (runs / f / "report.json").stat().st_mtime_ns for f in ("raw-ir", "ir-classical")}
     assert run_bench(out) == 0
     results = json.loads((out / "results.json").read_text())["bench"]
-    assert (results["runs_run"], results["runs_reused"], results["sequences_reused"]) == (0, 2, 1)
+    assert (results["runs_run"], results["runs_reused"], results["sequences_reused"]) == (0, 3, 1)
     assert before == {f: (runs / f / "report.json").stat().st_mtime_ns for f in before}
     (runs / "raw-ir" / "report.json").unlink()  # as if interrupted before it finished
     assert run_bench(out) == 0
     results = json.loads((out / "results.json").read_text())["bench"]
-    assert (results["runs_run"], results["runs_reused"]) == (1, 1) and (runs / "raw-ir" / "report.json").is_file()
+    assert (results["runs_run"], results["runs_reused"]) == (1, 2) and (runs / "raw-ir" / "report.json").is_file()
 
 
 @pytest.mark.parametrize("argv, message", [

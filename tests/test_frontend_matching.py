@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from frontend.features import Features
-from frontend.matching import (FrontendMatcher, hamming_distances, l2_distances, match_descriptors, match_features,
-                               match_guided)
+from frontend.matching import (NearestNeighbourMatcher, guided_matches, hamming_distances, l2_distances,
+                               match_descriptors, match_features, match_guided, pair_distances)
 
 
 def unit_rows(rng, n, d=64):
@@ -64,8 +64,9 @@ def test_hamming_distance_counts_bits_and_matches_binary_descriptors():
     b = rng.integers(0, 256, (30, 32), dtype=np.uint8)
     expected = np.unpackbits(a[:, None] ^ b[None], axis=2).sum(2)
     np.testing.assert_array_equal(hamming_distances(a, b).numpy(), expected)
-    odd = rng.integers(0, 256, (5, 3), dtype=np.uint8)  # not a multiple of 8 bytes
-    np.testing.assert_array_equal(hamming_distances(odd, odd).numpy().diagonal(), 0)
+    odd0, odd1 = rng.integers(0, 256, (5, 3), dtype=np.uint8), rng.integers(0, 256, (6, 3), dtype=np.uint8)
+    np.testing.assert_array_equal(hamming_distances(odd0, odd1).numpy(),
+                                  np.unpackbits(odd0[:, None] ^ odd1[None], axis=2).sum(2))
 
     flipped = a.copy()
     flipped[:, 0] ^= 0b101  # 2 bits changed per descriptor
@@ -124,26 +125,51 @@ def test_empty_inputs_give_empty_matches():
     assert len(match_guided(np.array([[1.0, 1.0]]), unit_rows(rng, 1, 8), empty, radius=3)) == 0
 
 
-def test_frontend_matcher_agrees_with_the_slam_brute_force_matcher():
-    NearestNeighbourMatcher = pytest.importorskip("slam.matcher").NearestNeighbourMatcher
+def tracker_scene(rng, binary, n_query, n_train):
+    """Keypoints (query) each near the prediction of the map point (train) it re-observes, with noisy descriptors."""
+    source = rng.integers(0, n_train, n_query)
+    if binary:
+        train = rng.integers(0, 256, (n_train, 32), dtype=np.uint8)
+        query = train[source].copy()
+        query[:, :3] ^= rng.integers(0, 256, (n_query, 3), dtype=np.uint8)
+    else:
+        train = unit_rows(rng, n_train, 256)
+        noisy = train[source] + 0.06 * rng.normal(size=(n_query, 256)).astype(np.float32)
+        query = noisy / np.linalg.norm(noisy, axis=1, keepdims=True)
+    train_xy = rng.uniform([0, 0], [640, 480], (n_train, 2))
+    return query, train_xy[source] + rng.normal(0, 3, (n_query, 2)), train, train_xy
 
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_tracker_matcher_equals_the_dense_evaluation_matchers(binary):
+    """The sparse tracker matcher and the dense evaluation functions are independent implementations of the same
+    rules (ratio 0.85, the distance caps, one-to-one): their pairs must be identical, at the tracker's scale."""
     rng = np.random.default_rng(9)
-    for binary in (False, True):
-        if binary:
-            train = rng.integers(0, 256, (200, 32), dtype=np.uint8)
-            query = train.copy()
-            query[:, :3] ^= rng.integers(0, 256, (200, 3), dtype=np.uint8)
-        else:
-            train = unit_rows(rng, 200)
-            noisy = train + 0.15 * rng.normal(size=train.shape).astype(np.float32)
-            query = noisy / np.linalg.norm(noisy, axis=1, keepdims=True)
-        train_xy = rng.uniform(0, 640, (200, 2))
-        query_xy = train_xy + rng.normal(0, 3, (200, 2))
-        ours, theirs = FrontendMatcher(), NearestNeighbourMatcher()
-        mine = ours.match(query, train)
-        assert len(mine) > 100
-        assert {tuple(p) for p in mine} == {tuple(p) for p in theirs.match(query, train)}
-        guided = ours.match_guided(query, query_xy, train, train_xy, 8.0)
-        assert len(guided) > 100
-        reference = theirs.match_guided(query, query_xy, train, train_xy, 8.0)
-        assert {tuple(p) for p in guided} == {tuple(p) for p in reference}
+    query, query_xy, train, train_xy = tracker_scene(rng, binary, 1000, 1500)
+    tracker = NearestNeighbourMatcher()
+    cap = tracker.max_hamming if binary else tracker.max_distance
+    plain = tracker.match(query, train)
+    dense = match_descriptors(query, train, binary=binary, ratio=tracker.ratio, max_distance=cap)
+    assert len(plain) > 300
+    assert {tuple(p) for p in plain} == set(zip(dense.index0.tolist(), dense.index1.tolist()))
+    for radius in (15.0, 40.0):
+        guided = tracker.match_guided(query, query_xy, train, train_xy, radius)
+        reference = guided_matches(train_xy, train, query_xy, query, binary=binary, radius=radius,
+                                   ratio=tracker.ratio, max_distance=cap, unique=True)
+        assert len(guided) > 400
+        assert {tuple(p) for p in guided} == set(zip(reference.index1.tolist(), reference.index0.tolist()))
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_pair_distances_equal_the_distance_of_each_pair(binary):
+    rng = np.random.default_rng(10)
+    query, _, train, _ = tracker_scene(rng, binary, 300, 200)
+    iq, it = rng.integers(0, 300, 5000), rng.integers(0, 200, 5000)  # many blocks of gathered rows
+    got = pair_distances(query, train, iq, it)
+    if binary:
+        expected = np.unpackbits(query[iq] ^ train[it], axis=1).sum(1)
+        np.testing.assert_array_equal(got, expected)
+    else:
+        np.testing.assert_allclose(got, np.linalg.norm(query[iq] - train[it], axis=1), atol=1e-3)
+        one_gather = np.einsum("ij,ij->i", query[iq], train[it])  # the unblocked computation, bit for bit
+        np.testing.assert_array_equal(got, np.sqrt(np.maximum(2.0 - 2.0 * one_gather, 0.0)))

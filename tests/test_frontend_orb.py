@@ -81,3 +81,22 @@ def test_orb_on_a_washed_out_frame_finds_the_corners_of_the_full_contrast_frame(
     assert len(b) > 0.6 * len(a) > 100
     d = np.linalg.norm(b.keypoints[:, None] - a.keypoints[None], axis=2).min(axis=1)
     assert np.mean(d < 2.0) > 0.6  # at the same places
+
+
+def test_orb_second_pass_is_decided_on_the_keypoints_that_survive_suppression():
+    """A washed-out frame with one small patch of pixel noise: the patch alone gives the first pass more than top_k/2
+    FAST corners, but radius suppression leaves a few dozen. Counting survivors sends the frame to the stretched
+    low-threshold pass, which finds the frame's own structure, not just the patch."""
+    rng = np.random.default_rng(5)
+    image = (textured(5).astype(np.float32) * 0.06 + 110).round().astype(np.uint8)  # ~15 grey levels of contrast
+    x0, y0, side = 140, 100, 32
+    noise = (rng.random((side // 2, side // 2)) < 0.5).astype(np.uint8) * 255
+    image[y0:y0 + side, x0:x0 + side] = np.kron(noise, np.ones((2, 2), np.uint8))
+    top_k = 300
+    raw_first_pass = cv2.ORB_create(nfeatures=4 * top_k, fastThreshold=20, scoreType=cv2.ORB_HARRIS_SCORE).detect(image)
+    assert len(raw_first_pass) >= top_k // 2  # the old rule (raw count) would have kept the first pass
+
+    f = make_extractor("orb", top_k=top_k).extract(image)
+    in_patch = np.all((f.keypoints >= [x0 - 4, y0 - 4]) & (f.keypoints <= [x0 + side + 4, y0 + side + 4]), axis=1)
+    assert len(f) > top_k // 2
+    assert np.sum(~in_patch) > 0.7 * len(f)

@@ -86,22 +86,6 @@ def test_matcher_hamming_on_binary_descriptors():
     assert len(pairs) > 190 and np.all(pairs[:, 0] == pairs[:, 1])
 
 
-def test_frontend_matcher_is_a_drop_in_replacement():
-    fm = pytest.importorskip("frontend.matching").FrontendMatcher()
-    import torch
-
-    torch.set_num_threads(1)
-    rng = np.random.default_rng(3)
-    train = unit_rows(rng, 150)
-    query = noisy(rng, train)
-    xy = rng.uniform(0, 300, (150, 2))
-    ours = NearestNeighbourMatcher()
-    assert np.array_equal(np.sort(fm.match(query, train), 0), np.sort(ours.match(query, train), 0))
-    a = fm.match_guided(query, xy + 1, train, xy, 8.0)
-    b = ours.match_guided(query, xy + 1, train, xy, 8.0)
-    assert {tuple(p) for p in a} == {tuple(p) for p in b}
-
-
 # ---- two-view initialisation ------------------------------------------------------------------------------------
 def two_view(X_world, T_world_1, rng, noise=0.5):
     uv0, z0 = project(K, np.eye(4), X_world)

@@ -18,6 +18,7 @@ def test_run_writes_trajectory_and_report(tmp_path, capsys):
     assert run(SAMPLE, "--frontend", "ir-classical", "--max-frames", "30", "--out", out, "--rrd", tmp_path / "r.rrd") == 0
     report = json.loads((out / "report.json").read_text())
     assert report["frames"] == 30 and report["frontend"] == "ir-classical"
+    assert isinstance(report["reinitialisations"], int) and report["reinitialisations"] >= 0
     assert (out / "trajectory.tum").is_file() and (out / "keyframes.tum").is_file() and (out / "report.md").is_file()
     assert (tmp_path / "r.rrd").stat().st_size > 0
     headline = capsys.readouterr().out.splitlines()[0]
@@ -62,3 +63,21 @@ def test_headline_says_when_the_estimate_held_still():
 
     assert "held still" in headline(0.01) and "0.01 m of the true 2.16 m" in headline(0.01)
     assert "held still" not in headline(2.0)
+
+
+def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tabulate():
+    from slam.bench_table import RunRecord, make_cell
+    from slam.run_report import RunReport
+
+    report = RunReport(bag="s.bag", frontend="clear-ir", features="orb", mode="mono", frames=90, tracked=70,
+                       keyframes=6, map_points=300, initialised_at_frame=4, lost=12, relocalisations=3,
+                       reinitialisations=2, loops_accepted=0, loops_rejected=1, loop_closure="on", interrupted=False)
+    written = json.loads(report.to_json())
+    assert (written["lost"], written["relocalisations"], written["reinitialisations"]) == (12, 3, 2)
+    keys = list(written)
+    assert keys.index("reinitialisations") == keys.index("relocalisations") + 1
+    assert "| lost / relocalised / re-initialised | 12 / 3 / 2 |" in report.to_markdown()
+
+    older = {k: v for k, v in written.items() if k != "reinitialisations"}  # a report.json from before the field
+    cell = make_cell([RunRecord("test-office", "sq1", "ell", 0, "clear-ir", "main", "mono", "done", report=older)])
+    assert cell.runs == 1 and cell.tracked_share == pytest.approx(70 / 90)

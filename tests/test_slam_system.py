@@ -238,3 +238,38 @@ def test_user_errors_are_input_errors(world, vocabulary):
     slam.process(0.0, frame.features)
     with pytest.raises(InputError, match="vocabulary"):
         slam.add_loop_constraint(0, 1, np.eye(4))
+
+
+def projector_fixed(n: int, dim: int, seed: int = 7):
+    """A features hook adding n keypoints that never move in the image (what the projector paints), each with its
+    own descriptor and the same detector noise as the scene's."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform([20, 20], [CAM.width - 20, CAM.height - 20], (n, 2)).astype(np.float32)
+    desc = rng.standard_normal((n, dim)).astype(np.float32)
+
+    def hook(i, f):
+        noisy = desc + 0.3 / np.sqrt(dim) * rng.standard_normal(desc.shape).astype(np.float32)
+        noisy /= np.linalg.norm(noisy, axis=1, keepdims=True)
+        jitter = xy + 0.3 * rng.standard_normal(xy.shape).astype(np.float32)
+        return Features(np.vstack([f.keypoints, jitter]), np.r_[f.scores, np.full(n, f.scores.min())],
+                        np.vstack([f.descriptors, noisy]), f.binary, f.image_size)
+    return hook
+
+
+def test_features_fixed_in_the_image_do_not_hold_the_camera_still(world):
+    """More image-fixed keypoints than scene ones, with depth: with the check the RGB-D estimate follows the scene,
+    without it the image-fixed matches win and the estimate barely moves (the failure seen on denoised dark IR)."""
+    results = {}
+    for label, config in (("on", SlamConfig()), ("off", SlamConfig(fixed_pattern_share=2.0))):
+        slam, gt, _ = run(world, "sq1", "rgbd", config=config, features_hook=projector_fixed(400, 256))
+        result = ate(gt, slam.trajectory(), "se3")
+        results[label] = (result.stats.rmse, path_length(result.aligned) / path_length(result.gt))
+    assert results["on"][0] < 0.01 * path_length(gt) and 0.95 < results["on"][1] < 1.05, results
+    assert results["off"][1] < 0.25, results
+
+
+def test_monocular_initialisation_ignores_pairs_fixed_in_the_image(world):
+    """Image-fixed pairs outnumber the scene's and have no parallax: left in, they make every attempt fail."""
+    slam, gt, results = run(world, "sq1", "mono", features_hook=projector_fixed(400, 256))
+    assert first_ok(results) < 15
+    assert slam.stats.n_tracked > 0.9 * len(results)

@@ -102,6 +102,10 @@ class TruthReader:
             raise InputError(f"{path}: missing or unreadable truth image")
         return image
 
+    def clean(self, index: int) -> np.ndarray:
+        """The clean target alone (H×W uint8), for a benchmark's oracle preprocessing."""
+        return self._read("clean", index)
+
     def __getitem__(self, index: int) -> FrameTruth:
         if index not in self._records:
             raise KeyError(index)
