@@ -9,12 +9,14 @@ so invalid content can never contribute a difference.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
+from datasets.errors import InputError
 from denoise.perceptual import DEFAULT_EXTRACTOR, make_feature_extractor
 
 SSIM_C1 = 0.01 ** 2  # (K1·L)² with K1 = 0.01, L = 1 (Wang et al. 2004)
@@ -24,7 +26,12 @@ SSIM_C2 = 0.03 ** 2  # (K2·L)² with K2 = 0.03
 @dataclass(frozen=True)
 class DenoiseLossConfig:
     """Term weights; SSIM and perceptual dominate, the structural L1 terms keep edges sharp, TV is a light
-    regulariser. MAE:SSIM at 0.15:0.85 is the mix Zhao et al. 2017 ("Loss functions for image restoration") found best."""
+    regulariser. MAE:SSIM at 0.15:0.85 is the mix Zhao et al. 2017 ("Loss functions for image restoration") found best.
+
+    Measured (bench/denoise_loss_ablation.py, bench/results/denoise-loss-ablation/: 282 steps from scratch, one seed,
+    16 held-out frames): zeroing SSIM or perceptual raises the dot residual 10× and 5× (0.22, 0.12 vs 0.022), equal
+    weights 2.3× (0.051); no single-term change beats these weights on both fitted SSIM and dot residual by more than
+    the run-to-run noise a single seed allows, so they stay."""
 
     mae: float = 0.15  # α
     ssim: float = 0.85  # β
@@ -34,6 +41,31 @@ class DenoiseLossConfig:
     tv: float = 0.01  # ζ
     perceptual_extractor: str = DEFAULT_EXTRACTOR
     perceptual_weights: str | None = None
+
+
+LOSS_TERMS = ("mae", "ssim", "laplacian", "sobel", "perceptual", "tv")  # the weight fields of DenoiseLossConfig
+
+
+def parse_loss_weights(text: str, flag: str = "--loss-weights") -> dict[str, float]:
+    """`mae=0.15,ssim=0.85,...` (any subset of LOSS_TERMS) → {term: weight}; InputError naming `flag` otherwise."""
+    weights: dict[str, float] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in LOSS_TERMS:
+            raise InputError(f"{flag} {item!r}: expected TERM=WEIGHT with TERM one of {', '.join(LOSS_TERMS)}")
+        if name in weights:
+            raise InputError(f"{flag}: {name} given twice")
+        try:
+            weight = float(value)
+        except ValueError:
+            raise InputError(f"{flag} {item!r}: {value.strip()!r} is not a number") from None
+        if not math.isfinite(weight) or weight < 0:
+            raise InputError(f"{flag} {item!r}: a weight must be a finite number >= 0")
+        weights[name] = weight
+    if not weights:
+        raise InputError(f"{flag} {text!r}: expected TERM=WEIGHT pairs such as mae=0.15,ssim=0.85")
+    return weights
 
 
 def masked_mean(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
@@ -137,7 +169,4 @@ class DenoiseLoss(nn.Module):
         return out
 
     def forward(self, pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        c = self.config
-        weights = {"mae": c.mae, "ssim": c.ssim, "laplacian": c.laplacian, "sobel": c.sobel,
-                   "perceptual": c.perceptual, "tv": c.tv}
-        return sum(weights[k] * v for k, v in self.terms(pred, target, mask).items())
+        return sum(getattr(self.config, k) * v for k, v in self.terms(pred, target, mask).items())

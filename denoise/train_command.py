@@ -3,17 +3,15 @@ frames) on recordings; scale out with `torchrun --nproc_per_node N -m slam.cli t
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shlex
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
 from datasets.errors import InputError
 from datasets.training_inputs import TrainingInput, check_training_scene, resolve_input
-from denoise.loss import DenoiseLossConfig
+from denoise.loss import LOSS_TERMS, DenoiseLossConfig, parse_loss_weights
 from denoise.perceptual import DEFAULT_EXTRACTOR, FEATURE_EXTRACTORS
 from denoise.train import TrainConfig, train
 from denoise.train_data import Sequence, split_by_sequence
@@ -45,6 +43,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="feature extractor of the perceptual loss")
     parser.add_argument("--perceptual-weights", default=None, metavar="FILE",
                         help="weights of the extractor (a torchvision vgg19 state dict for vgg19)")
+    parser.add_argument("--loss-weights", default=None, metavar="TERM=W,...",
+                        help=f"clear-ir/unet: weights of the loss terms ({', '.join(LOSS_TERMS)}; any subset, the "
+                             "others keep their defaults), e.g. mae=0.15,ssim=0.85,perceptual=0.5")
     parser.add_argument("--exposure-mean", type=_exposure, default=d.exposure_mean, metavar="M",
                         help="clear-ir/unet: scale each input frame to mean intensity M in [0, 1] first, as at "
                              "inference ('off' for none)")
@@ -94,9 +95,23 @@ def command_line(args: argparse.Namespace) -> str:
     return shlex.join(words)
 
 
+def training_config(args: argparse.Namespace) -> TrainConfig:
+    """The TrainConfig of a parsed `slam train-denoiser` command line (the split is the caller's)."""
+    weights = parse_loss_weights(args.loss_weights) if args.loss_weights is not None else {}
+    return TrainConfig(
+        model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
+        crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
+        device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
+        stop_after=args.stop_after,
+        loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,
+                               perceptual_weights=args.perceptual_weights),
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
+    config = training_config(args)  # bad --loss-weights fail before any recording is read
     items = [resolve_input(Path(p)) for p in [*args.inputs, *(args.val or [])]]
     for item in items:
         check_training_scene(item)
@@ -112,13 +127,6 @@ def run(args: argparse.Namespace) -> int:
         train_names, val_names = names[: len(args.inputs)], names[len(args.inputs):]
     else:
         train_names, val_names = split_by_sequence(names, VAL_FRACTION, args.seed)
-    config = TrainConfig(
-        model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
-        crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
-        device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
-        stop_after=args.stop_after,
-        loss=DenoiseLossConfig(perceptual_extractor=args.perceptual, perceptual_weights=args.perceptual_weights),
-    )
     result = train(config, [sequences[n] for n in train_names], [sequences[n] for n in val_names], command_line(args))
     if result is not None:
         print(f"{result.weights} (sha256 {result.sha256}): best validation loss {result.best_val_loss:.4f} at "

@@ -18,6 +18,7 @@ from datasets.errors import InputError
 from datasets import training_inputs
 from denoise import train_command
 from denoise.augment import AugmentConfig
+from denoise.loss import DenoiseLoss, DenoiseLossConfig, parse_loss_weights
 from denoise.registry import make_denoiser
 from denoise.synthetic import synthetic_sequence
 from denoise.train import TrainConfig, train
@@ -288,3 +289,43 @@ def test_exposure_mean_flag_takes_a_mean_in_0_1_or_off():
     for bad in ("0", "1.5", "bright"):
         with pytest.raises(argparse.ArgumentTypeError, match="'off'"):
             train_command._exposure(bad)
+
+
+def test_loss_weights_flag_sets_the_terms_and_is_recorded(tmp_path, fake_reader):
+    bags = [tmp_path / f"{n}.bag" for n in ("north", "south", "east")]
+    for b in bags:
+        b.write_bytes(b"")
+    args = command_args(bags, tmp_path / "out", "--loss-weights", "mae=0,tv=0.5")
+    config = train_command.training_config(args)
+    assert (config.loss.mae, config.loss.tv) == (0.0, 0.5)
+    assert config.loss.ssim == DenoiseLossConfig().ssim  # terms not named keep their defaults
+    assert train_command.run(args) == 0
+    record = json.loads((tmp_path / "out" / "clear-ir.json").read_text())
+    assert "--loss-weights mae=0,tv=0.5" in record["command"]
+    assert record["config"]["loss"]["mae"] == 0.0 and record["config"]["loss"]["tv"] == 0.5
+
+
+@pytest.mark.parametrize("text, message", [("mse=1", "mse"), ("ssim=-0.1", ">= 0"), ("ssim=abc", "not a number"),
+                                           ("ssim", "TERM=WEIGHT"), ("tv=nan", "finite"), ("mae=1,mae=2", "twice"),
+                                           (",", "TERM=WEIGHT")])
+def test_bad_loss_weights_are_input_errors_naming_the_flag(tmp_path, fake_reader, text, message):
+    bag = tmp_path / "a.bag"
+    bag.write_bytes(b"")
+    FakeRecording.opened.clear()
+    with pytest.raises(InputError, match="--loss-weights") as error:
+        train_command.run(command_args([bag, bag], tmp_path / "out", "--loss-weights", text))
+    assert message in str(error.value)
+    assert FakeRecording.opened == [] and not (tmp_path / "out").exists()  # refused before any work
+
+
+def test_zeroed_loss_weight_removes_exactly_that_term():
+    g = torch.Generator().manual_seed(0)
+    target, pred = torch.rand(1, 1, 32, 32, generator=g), torch.rand(1, 1, 32, 32, generator=g)
+    mask = torch.ones_like(target)
+    weights = parse_loss_weights("mae=1,ssim=2,laplacian=3,sobel=4,perceptual=0,tv=5")
+    full = DenoiseLoss(DenoiseLossConfig(**weights))
+    terms = full.terms(pred, target, mask)
+    assert "perceptual" not in terms and full.extractor is None
+    without_sobel = DenoiseLoss(DenoiseLossConfig(**{**weights, "sobel": 0.0}))
+    assert float(full(pred, target, mask) - without_sobel(pred, target, mask)) == pytest.approx(
+        4 * float(terms["sobel"]), rel=1e-5)
