@@ -91,12 +91,20 @@ class Tracker:
         kp, pt, _ = self._search(features, T_pred, pids, radius)
         if len(kp) < c.min_tracked:
             kp, pt, _ = self._search(features, T_pred, pids, 2 * radius)
-        if len(kp) < c.min_tracked:  # the motion model is off (a sudden turn): match the local map unguided
+        unguided = len(kp) < c.min_tracked
+        if unguided:  # the motion model is off (a sudden turn): match the local map unguided
             pairs = self.matcher.match(features.descriptors, P.descriptor[pids])
             kp, pt = pairs[:, 0], pids[pairs[:, 1]]
         t2 = time.perf_counter()
         uv = features.keypoints.astype(np.float64)
         T_pnp, pnp_inliers = pnp_ransac(self.K, P.position[pt], uv[kp], c.pnp_reprojection_px, c.pnp_iterations)
+        if not unguided and pnp_inliers.sum() < max(c.min_tracked, c.guided_min_inlier_share * len(kp)):
+            # plenty of guided matches that agree on no pose: the wrong ones, a turn the motion model missed
+            pairs = self.matcher.match(features.descriptors, P.descriptor[pids])
+            T_u, inliers_u = pnp_ransac(self.K, P.position[pids[pairs[:, 1]]], uv[pairs[:, 0]],
+                                        c.pnp_reprojection_px, c.pnp_iterations)
+            if inliers_u.sum() > pnp_inliers.sum():
+                kp, pt, T_pnp, pnp_inliers = pairs[:, 0], pids[pairs[:, 1]], T_u, inliers_u
         fixed = (image_fixed is not None and T_pnp is not None
                  and image_fixed[kp][pnp_inliers].mean() >= c.fixed_pattern_share)
         if fixed:  # the moved keypoints alone, searched as widely as after a loss of the motion model

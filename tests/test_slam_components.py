@@ -335,3 +335,33 @@ def test_pose_graph_closes_loops_and_rejects_false_ones(similarity_mode):
     assert clean.loop_inliers.all()
     assert robust.loop_inliers[: len(loops)].all() and not robust.loop_inliers[len(loops):].any()
     assert err(rigid_part(robust.S_world_node)) < 1.1 * err(rigid_part(clean.S_world_node)) + 0.005
+
+
+def test_tracking_falls_back_to_unguided_matches_when_the_guided_ones_disagree():
+    """A turn the motion model missed: scattered within the search radius of each predicted position sits a
+    look-alike keypoint (descriptor off by 0.5), the true keypoints lie 8° of yaw away. The guided matches are
+    plentiful but agree on no pose; the unguided ones find the true keypoints, so the pose is the true one."""
+    from slam.config import SlamConfig
+    from slam.tracking import Tracker
+
+    rng = np.random.default_rng(4)
+    n = 300
+    X = np.c_[rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3, 6, n)]
+    desc = unit_rows(rng, n)
+    m = Map(64, False)
+    kf = m.add_keyframe(0, 0.0, np.eye(4), Features(project(K, np.eye(4), X)[0].astype(np.float32),
+                                                   np.ones(n, np.float32), desc, False, (640, 480)))
+    m.add_points(kf, np.arange(n), X)
+    T_true = se3_exp(np.r_[0.0, np.radians(8.0), 0.0, 0.02, 0.0, 0.05])
+    uv_true, _ = project(K, invert(T_true), X)
+    uv_pred, _ = project(K, np.eye(4), X)
+    far = 0.5 * rng.normal(size=desc.shape).astype(np.float32) / np.sqrt(64)
+    lookalike = (desc + far) / np.linalg.norm(desc + far, axis=1, keepdims=True)
+    inside = np.all((uv_true > 5) & (uv_true < [635, 475]), axis=1)
+    keypoints = np.vstack([uv_true[inside], uv_pred + rng.uniform(-12, 12, uv_pred.shape)]).astype(np.float32)
+    features = Features(keypoints, np.ones(len(keypoints), np.float32),
+                        np.vstack([noisy(rng, desc[inside], 0.1), lookalike]).astype(np.float32), False, (640, 480))
+    est = Tracker(m, K, SlamConfig(), NearestNeighbourMatcher()).track(features, np.eye(4), kf, 15.0)
+    assert est.n_inliers > 0.8 * inside.sum()
+    assert np.linalg.norm(est.T_world_cam[:3, 3] - T_true[:3, 3]) < 0.01
+    assert np.degrees(rotation_angle(est.T_world_cam[:3, :3].T @ T_true[:3, :3])) < 0.2
