@@ -27,19 +27,8 @@ def _play(path, expected: int):
     profile = pipeline.start(config)
     profile.get_device().as_playback().set_real_time(False)
     out = {"frames": [], "profile": {}}
-    try:
-        depth_profile = profile.get_stream(rs.stream.depth)
-        color_profile = profile.get_stream(rs.stream.color)
-        ir_profile = profile.get_stream(rs.stream.infrared, 1).as_video_stream_profile()
-        ext = depth_profile.get_extrinsics_to(color_profile)
-        intr = ir_profile.get_intrinsics()
-        out["profile"] = {
-            "depth_to_color_R": np.array(ext.rotation).reshape(3, 3).T,  # rs2 rotation is column-major
-            "depth_to_color_t": np.array(ext.translation),
-            "ir_intrinsics": (intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy),
-            "depth_scale": profile.get_device().first_depth_sensor().get_depth_scale(),
-            "name": profile.get_device().get_info(rs.camera_info.name),
-        }
+    try:  # read frames at once: until real time is off the player runs at the recorded rate, and queries of the
+        # profile here cost enough under load for a frame to be overwritten in the pipeline's one-frame queue
         while True:
             ok, frames = pipeline.try_wait_for_frames(3000 if len(out["frames"]) < expected else 300)
             if not ok:
@@ -54,6 +43,18 @@ def _play(path, expected: int):
                 "depth": np.asanyarray(depth.get_data()).copy() if depth else None,
                 "emitter": ir.get_frame_metadata(mode) if ir.supports_frame_metadata(mode) else None,
             })
+        depth_profile = profile.get_stream(rs.stream.depth)
+        color_profile = profile.get_stream(rs.stream.color)
+        ir_profile = profile.get_stream(rs.stream.infrared, 1).as_video_stream_profile()
+        ext = depth_profile.get_extrinsics_to(color_profile)
+        intr = ir_profile.get_intrinsics()
+        out["profile"] = {
+            "depth_to_color_R": np.array(ext.rotation).reshape(3, 3).T,  # rs2 rotation is column-major
+            "depth_to_color_t": np.array(ext.translation),
+            "ir_intrinsics": (intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy),
+            "depth_scale": profile.get_device().first_depth_sensor().get_depth_scale(),
+            "name": profile.get_device().get_info(rs.camera_info.name),
+        }
     finally:
         pipeline.stop()
     return out
