@@ -79,6 +79,13 @@ class Tracker:
                                           uv[ok], radius)
         return keys[pairs[:, 0]], vis[pairs[:, 1]], vis
 
+    def _match_unguided(self, features: Features, pids: np.ndarray,
+                        among: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Matches (keypoint index, point id) of the local map against the keypoints (`among` them), no prediction."""
+        keys = np.arange(len(features)) if among is None else among
+        pairs = self.matcher.match(features.descriptors[keys], self.map.points.descriptor[pids])
+        return keys[pairs[:, 0]], pids[pairs[:, 1]]
+
     def track(self, features: Features, T_pred: np.ndarray, ref: Keyframe, radius: float,
               image_fixed: np.ndarray | None = None) -> FrameEstimate:
         """Pose of a frame near T_pred, tracked against the local map of `ref`; given the keypoints' `image_fixed`
@@ -93,26 +100,23 @@ class Tracker:
             kp, pt, _ = self._search(features, T_pred, pids, 2 * radius)
         unguided = len(kp) < c.min_tracked
         if unguided:  # the motion model is off (a sudden turn): match the local map unguided
-            pairs = self.matcher.match(features.descriptors, P.descriptor[pids])
-            kp, pt = pairs[:, 0], pids[pairs[:, 1]]
+            kp, pt = self._match_unguided(features, pids)
         t2 = time.perf_counter()
         uv = features.keypoints.astype(np.float64)
         T_pnp, pnp_inliers = pnp_ransac(self.K, P.position[pt], uv[kp], c.pnp_reprojection_px, c.pnp_iterations)
         if not unguided and pnp_inliers.sum() < max(c.min_tracked, c.guided_min_inlier_share * len(kp)):
             # plenty of guided matches that agree on no pose: the wrong ones, a turn the motion model missed
-            pairs = self.matcher.match(features.descriptors, P.descriptor[pids])
-            T_u, inliers_u = pnp_ransac(self.K, P.position[pids[pairs[:, 1]]], uv[pairs[:, 0]],
-                                        c.pnp_reprojection_px, c.pnp_iterations)
+            kp_u, pt_u = self._match_unguided(features, pids)
+            T_u, inliers_u = pnp_ransac(self.K, P.position[pt_u], uv[kp_u], c.pnp_reprojection_px, c.pnp_iterations)
             if inliers_u.sum() > pnp_inliers.sum():
-                kp, pt, T_pnp, pnp_inliers = pairs[:, 0], pids[pairs[:, 1]], T_u, inliers_u
+                kp, pt, T_pnp, pnp_inliers = kp_u, pt_u, T_u, inliers_u
         fixed = (image_fixed is not None and T_pnp is not None
                  and image_fixed[kp][pnp_inliers].mean() >= c.fixed_pattern_share)
         if fixed:  # the moved keypoints alone, searched as widely as after a loss of the motion model
             moved = np.flatnonzero(~image_fixed)
             kp_m, pt_m, _ = self._search(features, T_pred, pids, max(radius, c.search_radius_no_motion), among=moved)
             if len(kp_m) < c.min_tracked:  # a fast turn: unguided, as above
-                pairs = self.matcher.match(features.descriptors[moved], P.descriptor[pids])
-                kp_m, pt_m = moved[pairs[:, 0]], pids[pairs[:, 1]]
+                kp_m, pt_m = self._match_unguided(features, pids, among=moved)
             T_moved, moved_inliers = pnp_ransac(self.K, P.position[pt_m], uv[kp_m], c.pnp_reprojection_px,
                                                 c.pnp_iterations)
             fixed = T_moved is not None and moved_inliers.sum() >= c.fixed_pattern_min_inliers
