@@ -1,7 +1,8 @@
 """`slam train-features`: train the SuperPoint-style network (synthetic shapes, then frames via homographic adaptation).
 
-Stage `shapes` pre-trains the detector (MagicPoint) on rendered shapes. Stage `joint` pseudo-labels a folder of grey
-frames by homographic adaptation with the --init detector, then trains detector and descriptor on warped pairs.
+Stage `shapes` pre-trains the detector (MagicPoint) on rendered shapes. Stage `joint` pseudo-labels frames (training
+recordings in several views, or a folder of grey images) by homographic adaptation with the --init detector, then
+trains detector and descriptor on warped pairs.
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from datasets.atomic import atomic_path
 from datasets.errors import InputError
 from frontend.superpoint import SuperPointNet, load_superpoint_state, resolve_device
 from frontend.train import STAGES, LabelledImage, TrainConfig, file_sha256, pseudo_label, train
+from frontend.training_frames import VIEWS, recording_frames
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm", ".bmp", ".tif", ".tiff")
 
@@ -29,7 +31,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stage", choices=STAGES, default="shapes",
                         help="shapes: detector on synthetic shapes; joint: detector + descriptor on --images")
     parser.add_argument("--out", type=Path, required=True, help="output folder (weights, JSON record, checkpoints)")
-    parser.add_argument("--images", type=Path, help="folder of grey frames for the joint stage (png, jpg, pgm, ...)")
+    parser.add_argument("--recordings", nargs="+", type=Path, metavar="RECORDING",
+                        help="joint stage: training bags or simulator output folders (reserved test scenes refused)")
+    parser.add_argument("--views", nargs="+", default=list(VIEWS), choices=VIEWS, metavar="VIEW",
+                        help=f"joint stage: how --recordings frames are shown ({', '.join(VIEWS)}; clean: simulator "
+                             "truth only) (default: all)")
+    parser.add_argument("--every", type=int, default=10, help="joint stage: every n-th frame of --recordings")
+    parser.add_argument("--scale", type=float, default=0.5,
+                        help="joint stage: resize --recordings frames by this factor before labelling")
+    parser.add_argument("--images", type=Path, help="joint stage: a folder of grey frames instead of --recordings")
     parser.add_argument("--init", type=Path, help="starting weights (joint: the shapes-stage detector; required)")
     parser.add_argument("--steps", type=int, default=d.steps)
     parser.add_argument("--batch-size", type=int, default=d.batch_size)
@@ -64,10 +74,14 @@ def read_grey_images(folder: Path) -> tuple[list[str], list[np.ndarray]]:
 
 
 def labelled_frames(args: argparse.Namespace, progress: bool) -> tuple[list[LabelledImage], dict]:
-    """Pseudo-labels for --images, cached in --out/pseudo_labels.npz (reused when frames and detector match)."""
-    if args.images is None or args.init is None:
-        raise InputError("--stage joint needs --images (frames) and --init (the shapes-stage detector)")
-    names, images = read_grey_images(args.images)
+    """Pseudo-labels for the joint stage's frames, cached in --out/pseudo_labels.npz (reused when frames and detector
+    match)."""
+    if (args.images is None) == (args.recordings is None) or args.init is None:
+        raise InputError("--stage joint needs --init (the shapes-stage detector) and one of --recordings or --images")
+    if args.images is not None:
+        names, images = read_grey_images(args.images)
+    else:
+        names, images = recording_frames(args.recordings, args.views, args.every, args.scale, progress)
     net = SuperPointNet()
     net.load_state_dict(load_superpoint_state(args.init))
     init_sha = file_sha256(args.init)
@@ -105,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     if config.stage == "joint":
         labelled, key = labelled_frames(args, progress)
         extra = {"pseudo_labels": {"frames": len(labelled), "homographies": key["homographies"]}}
-    arguments = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items() if not k.startswith("_")}
+    arguments = json.loads(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")}, default=str))
     result = train(config, args.out, labelled=labelled, init=args.init, resume=args.resume,
                    command=shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]), progress=progress,
                    device=args.device, extra_metadata={"arguments": arguments, **extra})

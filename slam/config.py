@@ -16,6 +16,7 @@ class SlamConfig:
     pnp_reprojection_px: float = 4.0
     pnp_iterations: int = 100
     guided_min_inlier_share: float = 0.3  # fewer PnP inliers among the guided matches: match the local map unguided
+    guided_min_inlier_drop: float = 0.25  # or fewer than this share of the previous frame's inliers: the same
     min_tracked: int = 15  # inliers below this: the frame is LOST (ORB-SLAM's 30 assumes ~1000 keypoints a frame)
     local_map_keyframes: int = 10  # reference keyframe + its best covisible ones
     max_view_angle_deg: float = 60.0  # a point is not searched when seen this far off its mean viewing direction

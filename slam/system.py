@@ -85,6 +85,7 @@ class Slam:
         self._init_ref: _InitReference | None = None
         self._last_T: np.ndarray | None = None
         self._velocity: np.ndarray | None = None
+        self._last_inliers = 0  # PnP inliers of the last tracked frame (0: none since (re)initialisation or loss)
         self._ref_kf: Keyframe | None = None
         self._last_kf_index = -1
         self._latency: dict[str, list[float]] = {}
@@ -353,6 +354,7 @@ class Slam:
             self._init_ref = _InitReference(index, t, features) if self.mode == "mono" else None
         self.state = TrackingState.LOST
         self._velocity = None
+        self._last_inliers = 0
         n_matches, n_inliers = (est.n_matches, est.n_inliers) if est is not None else (0, 0)
         return TrackingResult(t, None, TrackingState.LOST, n_matches, n_inliers, False, latency_ms=lat)
 
@@ -367,7 +369,7 @@ class Slam:
             self._previous_features, features, self.matcher, c.fixed_pattern_px)
         t1 = time.perf_counter()
         est = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
-                                  c.search_radius_no_motion, image_fixed=fixed)
+                                  c.search_radius_no_motion, image_fixed=fixed, previous_inliers=self._last_inliers)
         lat = {"image_fixed": (t1 - t0) * 1e3, **est.latency_ms}
         if est.n_inliers < c.min_tracked:
             return self._lost(index, t, features, est, lat)
@@ -414,6 +416,7 @@ class Slam:
         """A frame tracked OK: update the motion model, decide on a keyframe, record the pose."""
         self._velocity = None if relocalised else invert(self._last_T) @ est.T_world_cam
         self._last_T = est.T_world_cam
+        self._last_inliers = est.n_inliers
         self._last_index = index
         t0 = time.perf_counter()
         make_kf = self._need_keyframe(index, est)

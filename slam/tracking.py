@@ -87,9 +87,10 @@ class Tracker:
         return keys[pairs[:, 0]], pids[pairs[:, 1]]
 
     def track(self, features: Features, T_pred: np.ndarray, ref: Keyframe, radius: float,
-              image_fixed: np.ndarray | None = None) -> FrameEstimate:
+              image_fixed: np.ndarray | None = None, previous_inliers: int = 0) -> FrameEstimate:
         """Pose of a frame near T_pred, tracked against the local map of `ref`; given the keypoints' `image_fixed`
-        mask (image_fixed_keypoints), those matches are not allowed to outvote the ones that moved."""
+        mask (image_fixed_keypoints), those matches are not allowed to outvote the ones that moved.
+        `previous_inliers` (the last frame's count) tells a sudden collapse of the guided consensus: a missed turn."""
         c, P = self.config, self.map.points
         lat: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -104,8 +105,9 @@ class Tracker:
         t2 = time.perf_counter()
         uv = features.keypoints.astype(np.float64)
         T_pnp, pnp_inliers = pnp_ransac(self.K, P.position[pt], uv[kp], c.pnp_reprojection_px, c.pnp_iterations)
-        if not unguided and pnp_inliers.sum() < max(c.min_tracked, c.guided_min_inlier_share * len(kp)):
-            # plenty of guided matches that agree on no pose: the wrong ones, a turn the motion model missed
+        if not unguided and pnp_inliers.sum() < max(c.min_tracked, c.guided_min_inlier_share * len(kp),
+                                                     c.guided_min_inlier_drop * previous_inliers):
+            # guided matches that agree on no pose, or far fewer than a frame ago: a turn the motion model missed
             kp_u, pt_u = self._match_unguided(features, pids)
             T_u, inliers_u = pnp_ransac(self.K, P.position[pt_u], uv[kp_u], c.pnp_reprojection_px, c.pnp_iterations)
             if inliers_u.sum() > pnp_inliers.sum():

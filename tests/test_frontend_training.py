@@ -166,3 +166,32 @@ def test_train_features_command_runs_both_stages_and_reports_bad_input(tmp_path,
         train_command.run(cli_args("--tiny", "--out", str(out), "--device", "tpu:x"))
     with pytest.raises(InputError, match="multiple of 8"):
         train_command.run(cli_args("--out", str(out), "--height", "50", "--steps", "1"))
+
+
+def test_joint_stage_takes_training_recordings_in_every_view_and_refuses_test_scenes(tmp_path, capsys):
+    import slam.cli
+    from frontend.training_frames import recording_frames
+
+    sim = tmp_path / "office-3"
+    assert slam.cli.main(["sim", "--scene", "office-3", "--seq", "fb", "--light", "ll", "--max-frames", "2",
+                          "--decimate", "15", "--no-color", "--out", str(sim)]) == 0
+    names, images = recording_frames([sim], every=1, scale=0.5, progress=False)
+    assert names == [f"office-3/{i:06d}/{v}" for i in (0, 1) for v in ("raw-ir", "clear-ir", "clean")]
+    assert all(im.shape == (240, 320) and im.dtype == np.uint8 for im in images)
+    raw, denoised, clean = images[:3]
+    # three different pictures of one frame: the denoised one is closer to the clean target than raw IR is
+    assert np.abs(denoised.astype(int) - clean).mean() < np.abs(raw.astype(int) - clean).mean()
+    out = tmp_path / "out"
+    assert train_command.run(cli_args("--tiny", "--out", str(out), "--no-progress")) == 0
+    argv = ["--tiny", "--stage", "joint", "--out", str(out), "--init", str(out / "superpoint_shapes.pth"),
+            "--homographies", "1", "--no-progress", "--recordings", str(sim), "--views", "raw-ir", "--every", "1"]
+    assert train_command.run(cli_args(*argv)) == 0
+    assert json.loads((out / "superpoint_joint.pth.json").read_text())["pseudo_labels"]["frames"] == 2
+
+    test_scene = tmp_path / "test-lab"
+    test_scene.mkdir()
+    (test_scene / "meta.json").write_text(json.dumps({"scene": "test-lab", "bag": "seq.bag"}))
+    with pytest.raises(InputError, match="reserved for testing"):
+        recording_frames([test_scene], progress=False)
+    with pytest.raises(InputError, match="one of --recordings or --images"):
+        train_command.run(cli_args(*argv, "--images", str(tmp_path)))

@@ -337,6 +337,19 @@ def test_pose_graph_closes_loops_and_rejects_false_ones(similarity_mode):
     assert err(rigid_part(robust.S_world_node)) < 1.1 * err(rigid_part(clean.S_world_node)) + 0.005
 
 
+def missed_turn(rng, n):
+    """A one-keyframe map of n points, and a frame 8° of yaw from where a still motion model predicts it:
+    (map, keyframe, point descriptors, T_true, true pixels, predicted pixels)."""
+    X = np.c_[rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3, 6, n)]
+    desc = unit_rows(rng, n)
+    m = Map(64, False)
+    kf = m.add_keyframe(0, 0.0, np.eye(4), Features(project(K, np.eye(4), X)[0].astype(np.float32),
+                                                   np.ones(n, np.float32), desc, False, (640, 480)))
+    m.add_points(kf, np.arange(n), X)
+    T_true = se3_exp(np.r_[0.0, np.radians(8.0), 0.0, 0.02, 0.0, 0.05])
+    return m, kf, desc, T_true, project(K, invert(T_true), X)[0], project(K, np.eye(4), X)[0]
+
+
 def test_tracking_falls_back_to_unguided_matches_when_the_guided_ones_disagree():
     """A turn the motion model missed: scattered within the search radius of each predicted position sits a
     look-alike keypoint (descriptor off by 0.5), the true keypoints lie 8° of yaw away. The guided matches are
@@ -345,16 +358,7 @@ def test_tracking_falls_back_to_unguided_matches_when_the_guided_ones_disagree()
     from slam.tracking import Tracker
 
     rng = np.random.default_rng(4)
-    n = 300
-    X = np.c_[rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n), rng.uniform(3, 6, n)]
-    desc = unit_rows(rng, n)
-    m = Map(64, False)
-    kf = m.add_keyframe(0, 0.0, np.eye(4), Features(project(K, np.eye(4), X)[0].astype(np.float32),
-                                                   np.ones(n, np.float32), desc, False, (640, 480)))
-    m.add_points(kf, np.arange(n), X)
-    T_true = se3_exp(np.r_[0.0, np.radians(8.0), 0.0, 0.02, 0.0, 0.05])
-    uv_true, _ = project(K, invert(T_true), X)
-    uv_pred, _ = project(K, np.eye(4), X)
+    m, kf, desc, T_true, uv_true, uv_pred = missed_turn(rng, 300)
     far = 0.5 * rng.normal(size=desc.shape).astype(np.float32) / np.sqrt(64)
     lookalike = (desc + far) / np.linalg.norm(desc + far, axis=1, keepdims=True)
     inside = np.all((uv_true > 5) & (uv_true < [635, 475]), axis=1)
@@ -363,5 +367,29 @@ def test_tracking_falls_back_to_unguided_matches_when_the_guided_ones_disagree()
                         np.vstack([noisy(rng, desc[inside], 0.1), lookalike]).astype(np.float32), False, (640, 480))
     est = Tracker(m, K, SlamConfig(), NearestNeighbourMatcher()).track(features, np.eye(4), kf, 15.0)
     assert est.n_inliers > 0.8 * inside.sum()
+    assert np.linalg.norm(est.T_world_cam[:3, 3] - T_true[:3, 3]) < 0.01
+    assert np.degrees(rotation_angle(est.T_world_cam[:3, :3].T @ T_true[:3, :3])) < 0.2
+
+
+def test_tracking_rematches_unguided_when_the_guided_consensus_collapses():
+    """A turn the motion model missed, where the guided matches do agree: 25 look-alikes sit exactly where the
+    (wrong) prediction puts their points, the true keypoints 8° of yaw away. Their consensus is the prediction,
+    with every match an inlier; only the fall from the previous frame's 300 inliers to 25 gives the turn away."""
+    from slam.config import SlamConfig
+    from slam.tracking import Tracker
+
+    rng = np.random.default_rng(5)
+    m, kf, desc, T_true, uv_true, uv_pred = missed_turn(rng, 300)
+    inside = np.flatnonzero(np.all((uv_true > 5) & (uv_true < [635, 475]), axis=1))
+    decoys = rng.choice(len(uv_pred), 25, replace=False)
+    keypoints = np.vstack([uv_true[inside], uv_pred[decoys]]).astype(np.float32)
+    descriptors = np.vstack([noisy(rng, desc[inside], 0.1), noisy(rng, desc[decoys], 0.4)]).astype(np.float32)
+    features = Features(keypoints, np.ones(len(keypoints), np.float32), descriptors, False, (640, 480))
+    tracker = Tracker(m, K, SlamConfig(), NearestNeighbourMatcher())
+
+    held = tracker.track(features, np.eye(4), kf, 15.0)  # nothing to compare with: the prediction stands
+    assert np.linalg.norm(held.T_world_cam[:3, 3]) < 0.01 and held.n_inliers <= 25
+    est = tracker.track(features, np.eye(4), kf, 15.0, previous_inliers=300)
+    assert est.n_inliers > 0.8 * len(inside)
     assert np.linalg.norm(est.T_world_cam[:3, 3] - T_true[:3, 3]) < 0.01
     assert np.degrees(rotation_angle(est.T_world_cam[:3, :3].T @ T_true[:3, :3])) < 0.2
