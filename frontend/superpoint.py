@@ -22,6 +22,8 @@ from frontend.features import Features
 from frontend.keypoints import cell_heatmap, detect_peaks, sample_descriptors
 
 CELL = 8  # three 2×2 max-pools
+# trained here by `slam train-features` (shapes, then joint on training-scene frames); record and sha256 beside it
+SHIPPED_WEIGHTS = Path(__file__).resolve().parent / "weights" / "superpoint_joint.pth"
 DESCRIPTOR_DIM = 256
 
 
@@ -137,8 +139,8 @@ class SuperPointOptions(ExtractorOptions):
 class SuperPointExtractor(Extractor):
     """Keypoints from the detector heatmap (max-pool NMS, parabola sub-pixel), descriptors sampled from the 1/8 map.
 
-    weights: a superpoint_v1.pth-layout file, a state dict, "random" (timing, tests), or a SuperPointNet, which is
-    then shared (put in eval mode and channels-last) rather than copied.
+    weights: a superpoint_v1.pth-layout file (default: the shipped one), a state dict, "random" (timing, tests), or
+    a SuperPointNet, which is then shared (put in eval mode and channels-last) rather than copied.
     """
 
     name = "superpoint"
@@ -150,8 +152,7 @@ class SuperPointExtractor(Extractor):
                  **options: Any) -> None:
         super().__init__(**options)
         if weights is None:
-            raise InputError("superpoint: no weights are shipped yet; pass a weights file "
-                             "(superpoint_v1.pth layout, e.g. from `slam train-features`) or weights='random'")
+            weights = SHIPPED_WEIGHTS
         if isinstance(weights, SuperPointNet):
             net = weights
         elif isinstance(weights, str) and weights == "random":

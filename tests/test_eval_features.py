@@ -201,13 +201,14 @@ def test_eval_features_end_to_end_on_one_pair(tmp_path, monkeypatch, capsys):
     torch.set_num_threads(1)
     monkeypatch.setitem(cli.COMMANDS, "eval-features", ("frontend.eval_command", "benchmark extractors"))
     monkeypatch.setattr("denoise.eval_command.default_weights_path", lambda name: tmp_path / "none" / f"{name}.pt")
+    monkeypatch.setattr("frontend.superpoint.SHIPPED_WEIGHTS", tmp_path / "none" / "superpoint_joint.pth")
     out = tmp_path / "eval"
     rc = cli.main(["eval-features", "--out", str(out), "--scenes", "test-lab", "--lights", "ll", "--frames", "1",
                    "--extractors", "orb", "superpoint", "--preprocess", "raw-ir", "clean", "unet",
                    "--threads", "1", "--rounds", "1"])
     assert rc == 0
     err = capsys.readouterr().err
-    assert "skipped extractor superpoint: superpoint: no weights are shipped yet" in err
+    assert "skipped extractor superpoint: " in err and "superpoint_joint.pth: SuperPoint weights file not found" in err
     assert "skipped preprocessing unet: no weights file" in err
     result = json.loads((out / "results.json").read_text())
     assert set(result["skipped"]["extractors"]) == {"superpoint"} and set(result["skipped"]["preprocess"]) == {"unet"}
@@ -225,7 +226,7 @@ def test_eval_features_end_to_end_on_one_pair(tmp_path, monkeypatch, capsys):
     assert set(result["latency"]["orb"]) == {"640x480", "320x240"}
     assert result["per_scene"]["orb"]["raw-ir"]["test-lab ll"]["phantom_rate"] == raw["phantom_rate"]
     report = (out / "report.md").read_text()
-    assert "| orb | raw-ir |" in report and "skipped: superpoint: no weights are shipped yet" in report
+    assert "| orb | raw-ir |" in report and "superpoint_joint.pth: SuperPoint weights file not found" in report
     sheet = cv2.imread(str(out / "keypoints.jpg"))
     assert sheet is not None and sheet.shape[1] == 2 * eval_command.SHEET_TILE_WIDTH
 

@@ -49,7 +49,7 @@ def test_loader_reads_a_published_layout_state_dict_and_uses_it(tmp_path):
     assert not np.array_equal(a.descriptors[:5], c.descriptors[:5])
 
 
-def test_loader_rejects_missing_corrupt_and_wrong_shaped_files(tmp_path):
+def test_loader_rejects_missing_corrupt_and_wrong_shaped_files(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="nothere.pth.*not found"):
         load_superpoint_state(tmp_path / "nothere.pth")
     corrupt = tmp_path / "corrupt.pth"
@@ -71,8 +71,9 @@ def test_loader_rejects_missing_corrupt_and_wrong_shaped_files(tmp_path):
     torch.save(missing, tmp_path / "missing.pth")
     with pytest.raises(InputError, match="missing.pth.*missing convPb.bias"):
         load_superpoint_state(tmp_path / "missing.pth")
-    with pytest.raises(InputError, match="no weights"):
-        make_extractor("superpoint")
+    monkeypatch.setattr("frontend.superpoint.SHIPPED_WEIGHTS", tmp_path / "gone" / "superpoint_joint.pth")
+    with pytest.raises(InputError, match="gone/superpoint_joint.pth: SuperPoint weights file not found"):
+        make_extractor("superpoint")  # the shipped file, when a broken install lacks it
 
 
 def test_depth_to_space_puts_each_channel_at_its_pixel_of_the_cell():

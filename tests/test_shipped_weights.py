@@ -35,13 +35,16 @@ def test_shipped_denoiser_matches_its_record_and_runs(name, tmp_path):
         make_denoiser(name, weights=corrupt)
 
 
-def test_shipped_vocabulary_matches_its_checksum():
+@pytest.mark.parametrize("features, binary", [("orb", True), ("superpoint", False)])
+def test_shipped_vocabulary_matches_its_checksum(features, binary):
     from slam.vocabulary import Vocabulary
 
-    path = ROOT / "slam" / "vocabularies" / "orb.npz"
-    voc = Vocabulary.load(path)  # verifies orb.npz.sha256
-    assert voc.k == 1000 and voc.binary
-    assert json.loads(path.with_suffix(".json").read_text())["seed"] == 0
+    path = ROOT / "slam" / "vocabularies" / f"{features}.npz"
+    voc = Vocabulary.load(path)  # verifies the .npz.sha256 beside it
+    assert voc.k == 1000 and voc.binary == binary
+    record = json.loads(path.with_suffix(".json").read_text())
+    assert record["seed"] == 0 and record["features"] == features
+    assert not any(name.startswith("test-") for name in record["inputs"])
 
 
 def test_shipped_zero_dce_brightens_a_dark_frame_without_blowing_it_out():
@@ -53,3 +56,36 @@ def test_shipped_zero_dce_brightens_a_dark_frame_without_blowing_it_out():
     assert out.mean() > 2.5 * dark.mean()  # an untrained DCE-Net leaves the level about where it was
     assert (out >= 250).mean() < 0.01
     assert out[24:40, 40:56].mean() < out[:16].mean()  # the object stays darker than the wall
+
+
+def corner_scores(extractor, seed: int = 3, images: int = 12) -> tuple[float, float]:
+    """(recall, precision) of an extractor's keypoints against the true corners of rendered shapes, within 3 px."""
+    from frontend.synthetic_shapes import render_synthetic
+
+    rng = np.random.default_rng(seed)
+    found = corners = hits = keypoints = 0
+    for shape in ("polygon", "star", "checkerboard", "cube") * (images // 4):
+        sample = render_synthetic(rng, 240, 320, shape)
+        kp = extractor.extract(sample.image).keypoints
+        if not len(kp) or not len(sample.corners):
+            continue
+        d = np.linalg.norm(sample.corners[:, None] - kp[None], axis=2)
+        found, corners = found + int((d.min(1) <= 3).sum()), corners + len(sample.corners)
+        hits, keypoints = hits + int((d.min(0) <= 3).sum()), keypoints + len(kp)
+    return found / max(corners, 1), hits / max(keypoints, 1)
+
+
+def test_shipped_superpoint_matches_its_record_and_finds_corners():
+    from frontend.registry import make_extractor
+    from frontend.superpoint import SHIPPED_WEIGHTS
+
+    record = json.loads(SHIPPED_WEIGHTS.with_name(SHIPPED_WEIGHTS.name + ".json").read_text())
+    assert hashlib.sha256(SHIPPED_WEIGHTS.read_bytes()).hexdigest() == record["sha256"]
+    assert record["stage"] == "joint" and record["seed"] == 0 and record["layout"] == "superpoint_v1"
+    assert "slam train-features" in record["command"] and record["init"]["sha256"]
+    recordings = record["arguments"]["recordings"]
+    assert recordings and not any("test-" in Path(r).name for r in recordings)
+    trained = corner_scores(make_extractor("superpoint", top_k=100))
+    untrained = corner_scores(make_extractor("superpoint", "random", top_k=100))
+    # trained the SuperPoint way it fires on corners (0.93 / 0.87 measured); an untrained network does not (0.03 / 0.003)
+    assert trained[0] > 0.8 and trained[1] > 0.6 and untrained[1] < 0.1
