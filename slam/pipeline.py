@@ -220,7 +220,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             mode=options.mode, frames=n,
             tracked=stats.n_tracked, keyframes=stats.n_keyframes, map_points=stats.n_map_points,
             initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
-            reinitialisations=stats.n_reinitialisations,
+            reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
             interrupted=interrupted, latency_ms=stage_stats(latency),
             accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None)

@@ -51,6 +51,7 @@ class RunReport:
     loop_closure: str  # "on", or why it is off
     interrupted: bool
     reinitialisations: int = 0  # mapping restarted after a loss that relocalisation could not mend
+    init_failure: str = ""  # DNI: why the last initialisation attempt failed (too few keypoints, matches, parallax)
     latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
     accuracy: Accuracy | None = None
 
@@ -65,7 +66,8 @@ class RunReport:
     def headline(self) -> str:
         """One line for the terminal."""
         if self.dni:
-            return f"{self.frontend}: DNI (did not initialise in {self.frames} frames)"
+            why = f"; last attempt: {self.init_failure}" if self.init_failure else ""
+            return f"{self.frontend}: DNI (did not initialise in {self.frames} frames{why})"
         text = f"{self.frontend}: initialised at frame {self.initialised_at_frame}, tracked {self.tracked_share:.0%}"
         if self.accuracy is not None:
             a = self.accuracy
@@ -85,13 +87,18 @@ class RunReport:
         d["dni"], d["tracked_share"] = self.dni, self.tracked_share
         return json.dumps(d, indent=2) + "\n"
 
+    def _initialisation(self) -> str:
+        if not self.dni:
+            return f"frame {self.initialised_at_frame}"
+        return f"DNI (last attempt: {self.init_failure})" if self.init_failure else "DNI"
+
     def to_markdown(self) -> str:
         lines = [f"# slam run: {Path(self.bag).name}", "",
                  f"frontend `{self.frontend}`, features `{self.features}`, mode `{self.mode}`"
                  + (" (interrupted: partial run)" if self.interrupted else ""), "",
                  "| | |", "| --- | --- |",
                  f"| frames | {self.frames} |",
-                 f"| initialisation | {'DNI' if self.dni else f'frame {self.initialised_at_frame}'} |",
+                 f"| initialisation | {self._initialisation()} |",
                  f"| tracked | {self.tracked} ({self.tracked_share:.1%}) |",
                  f"| keyframes / map points | {self.keyframes} / {self.map_points} |",
                  f"| lost / relocalised / re-initialised | {self.lost} / {self.relocalisations} / "

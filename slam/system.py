@@ -264,6 +264,7 @@ class Slam:
         ref = self._init_ref
         if ref is None:
             self._init_ref = _InitReference(index, t, features)
+            self.init_failure = "only a reference frame so far: a monocular map needs a second view"
             return self._not_initialised(t, 0, {})
         pairs = self.matcher.match_guided(features.descriptors, features.keypoints, ref.features.descriptors,
                                           ref.features.keypoints.astype(np.float64), c.init_search_radius)

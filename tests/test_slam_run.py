@@ -36,6 +36,9 @@ def test_never_initialising_says_dni_and_prints_no_number(tmp_path, capsys):
     assert report["dni"] and report["accuracy"] is None
     line = capsys.readouterr().out.splitlines()[0]
     assert "DNI" in line and "RMSE" not in line
+    # and says why, in the terminal and the report
+    assert "needs a second view" in line and "needs a second view" in report["init_failure"]
+    assert "| initialisation | DNI (last attempt: only a reference frame" in (out / "report.md").read_text()
 
 
 @pytest.mark.parametrize("argv, message", [
