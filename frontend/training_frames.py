@@ -71,10 +71,7 @@ def recording_frames(paths: Sequence[Path], views: Sequence[str] = VIEWS, every:
                 if denoiser is not None:
                     keep(f"{stem}/clear-ir", denoiser(frame.ir))
                 if truth is not None:
-                    clean = truth.clean(frame.index)
-                    if clean.shape != frame.ir.shape:
-                        clean = cv2.resize(clean, frame.ir.shape[::-1], interpolation=cv2.INTER_AREA)
-                    keep(f"{stem}/clean", clean)
+                    keep(f"{stem}/clean", truth.clean(frame.index, frame.ir.shape))
             if kept == 0:
                 raise InputError(f"{item.recording}: no emitter-on IR1 frames to train on")
     return names, images

@@ -99,13 +99,6 @@ def _vocabulary(options: RunOptions):
     return Vocabulary.load(path), "on"
 
 
-def _oracle_image(truth, index: int, camera) -> np.ndarray:
-    clean = truth.clean(index)
-    if clean.shape != (camera.height, camera.width):
-        clean = cv2.resize(clean, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
-    return clean
-
-
 def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, leave_progress: bool = True,
                   oracle_truth: Path | None = None) -> RunReport:
     """Run SLAM over `bag` into `out` and return the report (also written there as report.json / report.md).
@@ -181,7 +174,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
                 if depth is not None and options.resize != 1.0:
                     depth = cv2.resize(depth, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
                 t0 = time.perf_counter()
-                clean = denoiser(image) if truth is None else _oracle_image(truth, frame.index, camera)
+                clean = denoiser(image) if truth is None else truth.clean(frame.index, (camera.height, camera.width))
                 t1 = time.perf_counter()
                 features = extractor.extract(clean)
                 t2 = time.perf_counter()

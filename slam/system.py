@@ -85,7 +85,7 @@ class Slam:
         self._init_ref: _InitReference | None = None
         self._last_T: np.ndarray | None = None
         self._velocity: np.ndarray | None = None
-        self._last_inliers = 0  # PnP inliers of the last tracked frame (0: none since (re)initialisation or loss)
+        self._last_inliers = 0  # pose inliers of the last tracked frame (0: none since (re)initialisation or loss)
         self._ref_kf: Keyframe | None = None
         self._last_kf_index = -1
         self._latency: dict[str, list[float]] = {}

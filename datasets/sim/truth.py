@@ -102,9 +102,13 @@ class TruthReader:
             raise InputError(f"{path}: missing or unreadable truth image")
         return image
 
-    def clean(self, index: int) -> np.ndarray:
-        """The clean target alone (H×W uint8), for a benchmark's oracle preprocessing."""
-        return self._read("clean", index)
+    def clean(self, index: int, shape: tuple[int, int] | None = None) -> np.ndarray:
+        """The clean target alone (H×W uint8), for a benchmark's oracle preprocessing or a training view; resized
+        (INTER_AREA) to `shape` (H, W) when given, e.g. that of a resized recording."""
+        clean = self._read("clean", index)
+        if shape is not None and clean.shape != tuple(shape):
+            clean = cv2.resize(clean, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
+        return clean
 
     def __getitem__(self, index: int) -> FrameTruth:
         if index not in self._records:
