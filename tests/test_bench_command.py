@@ -143,7 +143,8 @@ BENCH = ["--scenes", "test-office", "--seqs", "fb", "--lights", "ell", "--fronte
 
 def run_bench(out: Path) -> int:
     """The tiny bench: one 8-frame sequence, two frontends that run and zero-dce with its weights file missing."""
-    import denoise.weights
+    import denoise.registry  # bound to the real default_weights_path before the patch, so the patch cannot leak
+    import denoise.weights   # into later tests through a first import of the registry inside it
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(denoise.weights, "default_weights_path", lambda name: out.parent / f"missing-{name}.pt")
