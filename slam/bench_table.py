@@ -60,7 +60,8 @@ class Cell:
     tracked_share: float | None = None  # mean over all seeds, DNI counting as 0
     preprocess_ms_mean: float | None = None  # pooled over every frame of every seed
     preprocess_ms_std: float | None = None
-    track_ms_mean: float | None = None  # the tracker's own work per frame (no networks), pooled
+    track_ms_mean: float | None = None  # the tracker's own work per tracked frame (TRACKER_STAGES), pooled
+    frame_ms_mean: float | None = None  # all SLAM work per frame: tracking plus keyframe mapping and loop closure
     loops_accepted: int = 0
     loops_rejected: int = 0
     still_runs: int = 0  # runs whose estimate held still (slam.run_report.Accuracy.held_still)
@@ -118,7 +119,9 @@ def make_cell(records: list[RunRecord]) -> Cell:
     cell.loops_accepted = sum(rep["loops_accepted"] for rep in reports)
     cell.loops_rejected = sum(rep["loops_rejected"] for rep in reports)
     cell.preprocess_ms_mean, cell.preprocess_ms_std = _pooled(done, "preprocess")
-    cell.track_ms_mean, _ = _pooled([r for r in done if not r.report["dni"]], "track_total")
+    initialised = [r for r in done if not r.report["dni"]]
+    cell.track_ms_mean, _ = _pooled(initialised, "tracker")
+    cell.frame_ms_mean, _ = _pooled(initialised, "track_total")
     scored = [rep["accuracy"] for rep in reports if not rep["dni"] and rep["accuracy"] is not None]
     if cell.dni_runs == cell.runs:
         cell.status, cell.reason = "dni", "did not initialise"
@@ -199,9 +202,12 @@ def targets(cells: list[Cell], ablation_frontends: list[str]) -> list[Target]:
                                 + (f", {c.ate_percent_of_path:.1f}% of path" if c.status == "ok" else "") for c in rgbd)
                       or "no RGB-D run"))
     tracker = [c.track_ms_mean for c in ran if c.track_ms_mean is not None]
+    frame = [c.frame_ms_mean for c in ran if c.frame_ms_mean is not None]
     out.append(Target("the tracker's own work (without the networks) <= 30 ms per frame",
                       _verdict([max(tracker) <= 30.0] if tracker else []),
-                      f"mean per cell {min(tracker):.1f}–{max(tracker):.1f} ms" if tracker else "no initialised run"))
+                      f"mean per cell {min(tracker):.1f}–{max(tracker):.1f} ms; with the local mapping and loop "
+                      f"closure that run in the same thread on keyframes {min(frame):.1f}–{max(frame):.1f} ms"
+                      if tracker else "no initialised run"))
     return out
 
 

@@ -116,7 +116,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
     from denoise.registry import make_denoiser
     from frontend.registry import make_extractor
     from slam.config import SlamConfig
-    from slam.system import Slam
+    from slam.system import TRACKER_STAGES, Slam
 
     torch.set_num_threads(options.threads)
     with open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
@@ -185,6 +185,8 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
                     latency.setdefault(stage, []).append(ms)
                 for stage, ms in result.latency_ms.items():
                     latency.setdefault(f"slam/{stage}", []).append(ms)
+                if any(stage in result.latency_ms for stage in TRACKER_STAGES):  # a frame the tracker worked on
+                    latency.setdefault("tracker", []).append(sum(result.latency_ms.get(s, 0.0) for s in TRACKER_STAGES))
                 if result.initialised and init_frame is None:
                     init_frame = n
                 if logger is not None:

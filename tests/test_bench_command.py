@@ -17,7 +17,8 @@ from slam.pipeline import ORACLE_FRONTEND, RunOptions
 from slam.run_report import Accuracy, RunReport
 
 
-def report(dni=False, rmse=0.1, tracked=None, frames=50, pre=(2.0, 0.5), loops=0, path=5.0, moved=None) -> dict:
+def report(dni=False, rmse=0.1, tracked=None, frames=50, pre=(2.0, 0.5), loops=0, path=5.0, moved=None,
+           tracker=9.0, frame=9.0) -> dict:
     """A report.json as `slam run` writes it (tracking 80% of the frames unless told)."""
     tracked = round(0.8 * frames) if tracked is None else tracked
     acc = None if dni else Accuracy("sim3", rmse, rmse, 0.01, 0.01, 1.0, tracked, path, path if moved is None else moved)
@@ -26,7 +27,8 @@ def report(dni=False, rmse=0.1, tracked=None, frames=50, pre=(2.0, 0.5), loops=0
                   initialised_at_frame=None if dni else 3, relocalisations=0, loops_accepted=loops, loops_rejected=0,
                   loop_closure="on", interrupted=False, accuracy=acc,
                   latency_ms={"preprocess": {"mean": pre[0], "median": pre[0], "p95": pre[0], "std": pre[1]},
-                              "track_total": {"mean": 9.0, "median": 9.0, "p95": 9.0, "std": 1.0}})
+                              "tracker": {"mean": tracker, "median": tracker, "p95": tracker, "std": 1.0},
+                              "track_total": {"mean": frame, "median": frame, "p95": frame, "std": 1.0}})
     return json.loads(r.to_json())
 
 
@@ -70,6 +72,15 @@ def test_targets_compare_loop_closure_against_no_loop():
     assert next(t for t in targets([on, worse], ["clear-ir"]) if "loop closure" in t.claim).verdict == "not met"
     text = markdown([on, off], [], ["sq2"], ["ell"], ["clear-ir"], [])
     assert "| test-office | SQ2 ELL | clear-ir | mono, --no-loop (1 seed) | 0.300 (80%) |" in text
+
+
+def test_tracker_target_is_the_tracking_stages_and_says_what_keyframe_mapping_adds():
+    def verdict(tracker, frame):
+        cell = make_cell([record(0, report(tracker=tracker, frame=frame))])
+        return next(t for t in targets([cell], ["clear-ir"]) if "tracker's own work" in t.claim)
+    fast = verdict(tracker=20.0, frame=120.0)
+    assert fast.verdict == "met" and "20.0–20.0 ms" in fast.detail and "120.0–120.0 ms" in fast.detail
+    assert verdict(tracker=31.0, frame=31.0).verdict == "not met"
 
 
 def parse(*argv) -> argparse.Namespace:

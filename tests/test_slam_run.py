@@ -26,6 +26,8 @@ def test_run_writes_trajectory_and_report(tmp_path, capsys):
         assert "DNI" in headline and "RMSE" not in headline and report["accuracy"] is None
     else:
         assert report["accuracy"]["ate_rmse"] >= 0 and "ATE RMSE" in headline
+        lat = report["latency_ms"]  # the tracker's stages are part of all the SLAM work of a frame
+        assert 0 < lat["tracker"]["mean"] <= lat["track_total"]["mean"]
 
 
 def test_never_initialising_says_dni_and_prints_no_number(tmp_path, capsys):
