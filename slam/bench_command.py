@@ -39,17 +39,16 @@ from datasets.sim.scenes import TEST_SCENES
 from datasets.sim.trajectories import SEQUENCES
 from datasets.trajectory import read_tum
 from slam.bench_table import RunRecord, csv_text, make_cells, markdown, results_json
-from slam.frontends import FRONTENDS
-from slam.pipeline import FEATURES, ORACLE_FRONTEND, RunOptions, check_options
+from slam.frontends import FRONTENDS, frontend_scales
+from slam.pipeline import FEATURES, ORACLE_FRONTEND, RunOptions, check_options, image_scale
 
 SIM_RECORD = "bench-sim.json"  # beside a rendered sequence: the `slam sim` options it was rendered with
 RUN_RECORD = "bench-run.json"  # beside a run's report: the options it ran with
 
-# Full resolution even in the quick flavour: the learned denoisers are trained on the sensor's dot scale, and at
-# --resize 0.5 their output is flat grey.
+# resize None: every frontend at its own default image scale (slam.frontends.FrontendChoice.scale)
 QUICK = {"scenes": ["test-office"], "seeds": 1, "frontends": ["raw-ir", "ir-classical", "clear-ir", "rgb"],
-         "resize": 1.0, "decimate": 6, "ablation_lights": ["ell"]}
-FULL = {"scenes": list(TEST_SCENES), "seeds": 3, "frontends": list(FRONTENDS), "resize": 1.0, "decimate": 3,
+         "resize": None, "decimate": 6, "ablation_lights": ["ell"]}
+FULL = {"scenes": list(TEST_SCENES), "seeds": 3, "frontends": list(FRONTENDS), "resize": None, "decimate": 3,
         "ablation_lights": None}  # None: every selected light
 
 
@@ -66,7 +65,7 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=None, metavar="N", help="runs per cell: sim seeds 0..N-1 (default 3)")
     p.add_argument("--features", default="orb", choices=FEATURES, help="keypoint extractor")
     p.add_argument("--mode", default="mono", choices=["mono", "rgbd"], help="SLAM mode of the frontend rows")
-    p.add_argument("--resize", type=float, default=None, metavar="S", help="image scale for SLAM (default 1)")
+    p.add_argument("--resize", type=float, default=None, metavar="S", help=f"image scale for SLAM (default: each frontend's own, {frontend_scales()})")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.add_argument("--decimate", type=int, default=None, metavar="K",
                    help="render every K-th frame (default 3: 10 fps)")
@@ -231,7 +230,7 @@ def render(sequence: Sequence, settings: Settings, color: bool, log) -> Path | N
 def run_record(options: RunOptions, bag: Path, weights_sha256: str | None) -> dict:
     """What a run's result depends on: its options, its recording and the denoiser weights (None: not learned)."""
     return {"bag": str(bag), **{k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(options).items()},
-            "weights_sha256": weights_sha256}
+            "image_scale": image_scale(options), "weights_sha256": weights_sha256}
 
 
 def finished(run_dir: Path, record: dict) -> dict | None:
@@ -315,16 +314,19 @@ def _header(settings: Settings, argv: list[str], wall_s: float, counts: dict, lo
     fps = 30.0 / settings.decimate
     r = settings.run
     frames = f", at most {settings.max_frames} frames" if settings.max_frames else ""
+    end_load = os.getloadavg()[2]
+    images = f"x{r.resize:g}" if r.resize is not None else f"at each frontend's own scale ({frontend_scales()})"
     return [f"Command: `slam bench {' '.join(argv)}`",
             "",
             f"Wall time of this invocation: {wall_s / 60:.1f} min ({wall_s:.0f} s) on {os.cpu_count()} CPU cores "
-            f"(load average {load[0]:.1f} at the start, {os.getloadavg()[2]:.1f} over the last 15 min at the end: "
-            f"above the core count, the machine was shared); {counts['runs_run']} runs run, "
+            f"(load average {load[0]:.1f} at the start, {end_load:.1f} over the last 15 min at the end"
+            + (": above the core count, the machine was shared" if max(load[0], end_load) > os.cpu_count() else "")
+            + f"); {counts['runs_run']} runs run, "
             f"{counts['runs_reused']} reused, {counts['sequences_rendered']} sequences rendered, "
             f"{counts['sequences_reused']} reused"
             + ("; INTERRUPTED: the table holds the runs finished so far" if counts["interrupted"] else "") + ".",
             "",
-            f"Settings: features `{r.features}`, mode `{r.mode}`, images x{r.resize:g}, sequences at {fps:g} fps "
+            f"Settings: features `{r.features}`, mode `{r.mode}`, images {images}, sequences at {fps:g} fps "
             f"(`slam sim --decimate {settings.decimate}`{frames}), seeds 0..{settings.seeds - 1} (`slam sim --seed`: "
             f"dot pattern, frame noise and vibration), torch threads {r.threads}."
             + "".join(f" {f} weights sha256 {sha[:12]}." for f, sha in weights.items())]

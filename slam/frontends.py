@@ -16,21 +16,32 @@ from datasets.frame import Frame
 
 @dataclass(frozen=True)
 class FrontendChoice:
+    """`scale`: the image scale the frontend runs at unless --resize says otherwise. The learned IR denoisers get
+    IR1 at half size (320×240): area-averaging merges the projector's dots, the network then leaves less dot-shaped
+    residue for the detector, and it runs ~4× faster (measured in the README's `slam bench --quick` tables)."""
+
     name: str
     denoiser: str  # a denoise.registry name
     stream: str  # "ir" or "color"
+    scale: float = 1.0
 
 
 FRONTENDS: dict[str, FrontendChoice] = {c.name: c for c in (
     FrontendChoice("raw-ir", "raw", "ir"),
-    FrontendChoice("clear-ir", "clear-ir", "ir"),
-    FrontendChoice("unet", "unet", "ir"),
+    FrontendChoice("clear-ir", "clear-ir", "ir", scale=0.5),
+    FrontendChoice("unet", "unet", "ir", scale=0.5),
     FrontendChoice("ir-classical", "ir-classical", "ir"),
     FrontendChoice("rgb", "raw", "color"),
     FrontendChoice("clahe", "clahe", "color"),
     FrontendChoice("retinex", "retinex", "color"),
     FrontendChoice("zero-dce", "zero-dce", "color"),
 )}
+
+
+def frontend_scales() -> str:
+    """The frontends' default image scales in words, for --help and bench headers."""
+    scaled = [c for c in FRONTENDS.values() if c.scale != 1.0]
+    return ", ".join(f"x{c.scale:g} for {c.name}" for c in scaled) + ", x1 otherwise" if scaled else "x1"
 
 
 def camera_for(choice: FrontendChoice, rig: Rig, bag: str) -> tuple[Camera, np.ndarray]:

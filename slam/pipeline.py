@@ -39,7 +39,7 @@ class RunOptions:
     rrd: Path | None = None  # rerun recording to write
     loop_closure: bool = True
     max_frames: int | None = None
-    resize: float = 1.0
+    resize: float | None = None  # image scale; None: the frontend's own (FrontendChoice.scale)
     weights: Path | None = None  # denoiser weights (None: the shipped file)
     feature_weights: Path | None = None
     vocabulary: Path | None = None  # None: the shipped vocabulary of `features`
@@ -50,11 +50,16 @@ class RunOptions:
     color_topic: str | None = None
 
 
+def image_scale(options: RunOptions) -> float:
+    """The scale a run's images are resized by: --resize, else the frontend's default."""
+    return options.resize if options.resize is not None else FRONTENDS[options.frontend].scale
+
+
 def check_options(options: RunOptions) -> None:
     """Reject bad options before anything is opened or built (InputError naming the flag)."""
     if options.frontend not in FRONTENDS:
         raise InputError(f"--frontend {options.frontend}: choose from {', '.join(FRONTENDS)}")
-    if options.resize <= 0 or options.resize > 4:
+    if options.resize is not None and not 0 < options.resize <= 4:
         raise InputError(f"--resize {options.resize}: expected a scale in (0, 4]")
     if options.max_frames is not None and options.max_frames < 1:
         raise InputError(f"--max-frames must be >= 1, got {options.max_frames}")
@@ -136,8 +141,9 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         out.mkdir(parents=True, exist_ok=True)
         if options.mode == "rgbd" and "depth" not in rec.streams:
             raise InputError(f"{bag}: --mode rgbd needs a depth stream and the recording has none")
-        if options.resize != 1.0:
-            camera = camera.scaled(options.resize)
+        scale = image_scale(options)
+        if scale != 1.0:
+            camera = camera.scaled(scale)
         gt = read_tum(options.gt) if options.gt else rec.ground_truth
         if gt is not None and choice.stream == "color":
             gt = Trajectory(gt.t, gt.poses @ T_ir1_cam)  # ground truth of IR1 moved onto the colour camera
@@ -168,10 +174,10 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
                 image = frame_image(choice, frame)
                 if image is None:
                     continue
-                if options.resize != 1.0:
+                if scale != 1.0:
                     image = cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
                 depth = frame.depth
-                if depth is not None and options.resize != 1.0:
+                if depth is not None and scale != 1.0:
                     depth = cv2.resize(depth, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
                 t0 = time.perf_counter()
                 clean = denoiser(image) if truth is None else truth.clean(frame.index, (camera.height, camera.width))
@@ -212,7 +218,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         stats = slam.stats
         report = RunReport(
             bag=str(bag), frontend=options.frontend if truth is None else ORACLE_FRONTEND, features=options.features,
-            mode=options.mode, frames=n,
+            mode=options.mode, image_scale=scale, frames=n,
             tracked=stats.n_tracked, keyframes=stats.n_keyframes, map_points=stats.n_map_points,
             initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
             reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",

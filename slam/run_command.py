@@ -11,7 +11,7 @@ import argparse
 from pathlib import Path
 
 from datasets.info_command import add_topic_flags
-from slam.frontends import FRONTENDS
+from slam.frontends import FRONTENDS, frontend_scales
 from slam.pipeline import FEATURES, VOCABULARY_DIR, RunOptions, run_recording
 
 __all__ = ["FEATURES", "VOCABULARY_DIR", "configure", "options_from", "run"]  # FEATURES, VOCABULARY_DIR: re-exported
@@ -28,7 +28,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording here")
     p.add_argument("--no-loop", action="store_true", help="disable loop closure")
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
-    p.add_argument("--resize", type=float, default=1.0, metavar="S", help="scale images by S before everything")
+    p.add_argument("--resize", type=float, default=None, metavar="S",
+                   help="scale images by S before everything (default: the frontend's own, "
+                        f"{frontend_scales()})")
     p.add_argument("--weights", type=Path, default=None, help="denoiser weights (default: the shipped file)")
     p.add_argument("--feature-weights", type=Path, default=None, help="extractor weights (superpoint)")
     p.add_argument("--vocabulary", type=Path, default=None, help="place-recognition vocabulary (.npz)")

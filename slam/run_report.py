@@ -52,6 +52,7 @@ class RunReport:
     interrupted: bool
     reinitialisations: int = 0  # mapping restarted after a loss that relocalisation could not mend
     init_failure: str = ""  # DNI: why the last initialisation attempt failed (too few keypoints, matches, parallax)
+    image_scale: float = 1.0  # images resized by this before preprocessing (--resize or the frontend's default)
     latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
     accuracy: Accuracy | None = None
 
@@ -94,7 +95,8 @@ class RunReport:
 
     def to_markdown(self) -> str:
         lines = [f"# slam run: {Path(self.bag).name}", "",
-                 f"frontend `{self.frontend}`, features `{self.features}`, mode `{self.mode}`"
+                 f"frontend `{self.frontend}`, features `{self.features}`, mode `{self.mode}`, "
+                 f"images x{self.image_scale:g}"
                  + (" (interrupted: partial run)" if self.interrupted else ""), "",
                  "| | |", "| --- | --- |",
                  f"| frames | {self.frames} |",

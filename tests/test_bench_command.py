@@ -92,7 +92,7 @@ def parse(*argv) -> argparse.Namespace:
 def test_quick_plan_covers_table_2_and_the_ablations(tmp_path):
     s = bench.settings_from(parse("--out", tmp_path, "--quick"))
     runs = bench.plan(s)
-    assert s.run.resize == 1.0 and s.seeds == 1 and s.scenes == ["test-office"]
+    assert s.run.resize is None and s.seeds == 1 and s.scenes == ["test-office"]  # each frontend its own scale
     main = {(r.sequence.seq, r.sequence.light, r.frontend) for r in runs if r.variant == "main"}
     assert len(main) == 3 * 2 * (4 + 1) and len(runs) == len(main) + 4  # four frontends and the oracle
     assert {f for _, _, f in main} == {"raw-ir", "ir-classical", "clear-ir", "rgb", ORACLE_FRONTEND}

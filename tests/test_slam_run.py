@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 
 import slam.cli
+from slam.pipeline import RunOptions, image_scale
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "sample" / "test-office_sq1_ell" / "seq.bag"
 
@@ -86,3 +87,13 @@ def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tab
     older = {k: v for k, v in written.items() if k != "reinitialisations"}  # a report.json from before the field
     cell = make_cell([RunRecord("test-office", "sq1", "ell", 0, "clear-ir", "main", "mono", "done", report=older)])
     assert cell.runs == 1 and cell.tracked_share == pytest.approx(70 / 90)
+
+
+def test_learned_ir_frontends_run_at_half_size_unless_resize_says_otherwise(tmp_path):
+    assert image_scale(RunOptions(frontend="clear-ir")) == 0.5 and image_scale(RunOptions(frontend="unet")) == 0.5
+    assert image_scale(RunOptions(frontend="clear-ir", resize=1.0)) == 1.0
+    assert image_scale(RunOptions(frontend="rgb")) == image_scale(RunOptions(frontend="raw-ir")) == 1.0
+    out = tmp_path / "out"
+    assert run(SAMPLE, "--frontend", "clear-ir", "--max-frames", "2", "--out", out) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["image_scale"] == 0.5 and "images x0.5" in (out / "report.md").read_text()
