@@ -62,6 +62,7 @@ class TrainConfig:
     device: str = "cpu"
     resume: bool = False
     exposure_mean: float | None = 0.35  # clear-ir/unet input normalisation (denoise.exposure); None: off
+    image_scale: float = 1.0  # frames area-resized by this first (slam run feeds clear-ir/unet IR1 at 0.5)
     init_weights: str | None = None  # start from these weights (fine-tuning) with a fresh optimiser and schedule
     stop_after: int | None = None  # end this invocation after this many epochs in all (the schedule still spans
     # `epochs`): CPU training in chunks, continued later with resume
@@ -176,6 +177,8 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
                         ("--patience", config.patience), ("--stop-after", config.stop_after or 1)):
         if value < 1:
             raise InputError(f"{flag} {value}: must be at least 1")
+    if not 0 < config.image_scale <= 1:
+        raise InputError(f"--image-scale {config.image_scale}: expected a scale in (0, 1]")
     checkpoint_path = Path(config.out_dir) / CHECKPOINT
     if checkpoint_path.exists() and not config.resume:
         raise InputError(f"{checkpoint_path}: a training run is already here; pass --resume or choose another --out")
@@ -208,9 +211,11 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean)
         exposure = config.exposure_mean
     net = net.to(ctx.device)
-    train_set = CropDataset([s for q in train_sequences for s in load_sources(q, paired, config.every, exposure)],
+    train_set = CropDataset([s for q in train_sequences
+                             for s in load_sources(q, paired, config.every, exposure, config.image_scale)],
                             config.crop, config.seed, config.augment, config.crops_per_frame)
-    val_set = CropDataset([s for q in val_sequences for s in load_sources(q, paired, config.every, exposure)],
+    val_set = CropDataset([s for q in val_sequences
+                           for s in load_sources(q, paired, config.every, exposure, config.image_scale)],
                           config.crop, config.seed, None, config.crops_per_frame)
     sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
     loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)

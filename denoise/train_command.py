@@ -49,6 +49,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--exposure-mean", type=_exposure, default=d.exposure_mean, metavar="M",
                         help="clear-ir/unet: scale each input frame to mean intensity M in [0, 1] first, as at "
                              "inference ('off' for none)")
+    parser.add_argument("--image-scale", type=float, default=d.image_scale, metavar="S",
+                        help="area-resize every frame by S first, as `slam run` feeds the frontend (0.5 for "
+                             "clear-ir and unet there)")
     parser.add_argument("--init-weights", default=None, metavar="FILE",
                         help="fine-tune: start from these weights of the same model (e.g. the shipped file) with a "
                              "fresh optimiser and learning-rate schedule")
@@ -102,7 +105,7 @@ def training_config(args: argparse.Namespace) -> TrainConfig:
         model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
         crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
         device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
-        stop_after=args.stop_after,
+        image_scale=args.image_scale, stop_after=args.stop_after,
         loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,
                                perceptual_weights=args.perceptual_weights),
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
@@ -56,17 +57,31 @@ def split_by_sequence(names: list[str], val_fraction: float, seed: int) -> tuple
     return sorted(order[n_val:].tolist()), sorted(order[:n_val].tolist())
 
 
+def _scaled(image: np.ndarray, scale: float) -> np.ndarray:
+    if scale == 1.0:
+        return image
+    h, w = image.shape[:2]
+    return cv2.resize(image, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
+
+
+def _scaled_mask(mask: np.ndarray, scale: float) -> np.ndarray:
+    """A resized pixel has a target only where all it averages had one."""
+    return mask if scale == 1.0 else _scaled(mask.astype(np.float32), scale) > 0.999
+
+
 def load_sources(sequence: Sequence, paired: bool, every: int = 1,
-                 exposure_mean: float | None = None) -> list[CropSource]:
+                 exposure_mean: float | None = None, image_scale: float = 1.0) -> list[CropSource]:
     """Crop sources of one sequence: training pairs (IR1 input, warped colour target, mask) when `paired`, else
     the colour frames alone (the zero-reference training of Zero-DCE). `exposure_mean`: the model's input
-    normalisation, whose gain is taken over each whole frame (denoise.exposure)."""
+    normalisation, whose gain is taken over each whole frame (denoise.exposure). `image_scale`: every image
+    area-resized by it first, as `slam run` resizes the frames it feeds the frontend (slam.frontends)."""
     if paired:
-        sources = [CropSource(p.ir, p.target, p.mask, exposure_gain(p.ir, exposure_mean))
-                   for p in pairs_from_frames(sequence.frames(), sequence.rig, every)]
+        pairs = [(_scaled(p.ir, image_scale), _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale))
+                 for p in pairs_from_frames(sequence.frames(), sequence.rig, every)]
+        sources = [CropSource(ir, target, mask, exposure_gain(ir, exposure_mean)) for ir, target, mask in pairs]
     else:
         colour = [f.color for f in sequence.frames() if f.color is not None]
-        sources = [CropSource(c) for c in colour[::every]]
+        sources = [CropSource(_scaled(c, image_scale)) for c in colour[::every]]
     if not sources:
         what = "emitter-on frames with depth and colour" if paired else "colour frames"
         raise InputError(f"{sequence.name}: no usable {what} for training")

@@ -22,7 +22,7 @@ from denoise.loss import DenoiseLoss, DenoiseLossConfig, parse_loss_weights
 from denoise.registry import make_denoiser
 from denoise.synthetic import synthetic_sequence
 from denoise.train import TrainConfig, train
-from denoise.train_data import CropDataset, CropSource, Sequence, split_by_sequence
+from denoise.train_data import CropDataset, CropSource, Sequence, load_sources, split_by_sequence
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,6 +69,19 @@ def test_augmentation_moves_input_target_and_mask_together():
     assert torch.equal(v0, val[0]["input"])  # validation crops are fixed
 
 
+def test_image_scale_resizes_input_target_and_mask_as_slam_run_resizes_frames():
+    seq = sequence("a", 1)
+    full, half = load_sources(seq, True, exposure_mean=0.35), load_sources(seq, True, exposure_mean=0.35,
+                                                                           image_scale=0.5)
+    assert len(full) == len(half) > 0
+    for f, h in zip(full, half):
+        assert h.input.shape == h.target.shape == h.mask.shape == (24, 32)
+        assert np.array_equal(h.input, cv2.resize(f.input, (32, 24), interpolation=cv2.INTER_AREA))
+        # a half-size pixel keeps its target only where all four it averages had one
+        whole = f.mask.reshape(24, 2, 32, 2).all(axis=(1, 3))
+        assert np.array_equal(h.mask, whole) and h.gain == pytest.approx(f.gain, rel=0.05)
+
+
 def test_split_is_by_whole_sequence_and_seeded():
     names = [f"seq{i:02d}" for i in range(20)]
     train_names, val_names = split_by_sequence(names, 0.1, seed=0)
@@ -84,7 +97,8 @@ def test_split_is_by_whole_sequence_and_seeded():
 
 
 @pytest.mark.parametrize("option, value, message", [("crop", 30, "--crop 30"), ("epochs", 0, "--epochs 0"),
-                                                     ("batch_size", 0, "--batch-size 0"), ("every", 0, "--every 0")])
+                                                     ("batch_size", 0, "--batch-size 0"), ("every", 0, "--every 0"),
+                                                     ("image_scale", 0.0, "--image-scale 0.0")])
 def test_bad_options_are_input_errors(tmp_path, option, value, message):
     with pytest.raises(InputError, match=message):
         train(tiny_config(tmp_path, **{option: value}), [sequence("a", 1)], [sequence("b", 2)])
