@@ -1,0 +1,91 @@
+"""How many of a frontend's frame-to-frame matches are true, on a rendered sequence with ground truth.
+
+For frame pairs (i, i + gap) of a `slam sim` folder, each frontend's image (its preprocessing at its own scale, or
+the simulator's clean target for clean-oracle) goes through the extractor and the L2/Hamming matcher; a match is
+correct when frame i's keypoint, moved into frame i + gap with the depth stream and the ground-truth poses, lands
+within 3 px of its partner (at the scale the keypoints were found), and image-fixed when it is wrong and kept its
+pixel (< 2 px): the projector's pattern rides with the camera. Medians over pairs, as a Markdown table. Run:
+    python -m bench.frame_match_truth SEQ_DIR [SEQ_DIR ...] [--frontends clear-ir clean-oracle] [--gaps 1 3]
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from datasets.bag_reader import open_recording
+from datasets.sim.truth import TruthReader
+from denoise.registry import make_denoiser
+from frontend.matching import match_features
+from frontend.registry import make_extractor
+from slam.frontends import FRONTENDS
+from slam.geometry import invert
+from slam.pipeline import ORACLE_FRONTEND
+
+CORRECT_PX, FIXED_PX = 3.0, 2.0
+
+
+def frame_images(seq: Path, frontend: str, scale: float | None):
+    """(t, image at the frontend's scale, depth in metres at full size) of every frame, and the IR1 camera."""
+    oracle = frontend == ORACLE_FRONTEND
+    choice = FRONTENDS["raw-ir" if oracle else frontend]
+    s = choice.scale if scale is None else scale
+    denoiser = None if oracle else make_denoiser(choice.denoiser)
+    truth = TruthReader(seq / "truth") if oracle else None
+    out = []
+    with open_recording(seq / "seq.bag") as rec:
+        cam, gt = rec.rig.ir1, rec.ground_truth
+        size = (round(cam.width * s), round(cam.height * s))
+        for f in rec.frames(depth=True, color=False, ir2=False):
+            if oracle:
+                image = truth.clean(f.index, size[::-1])
+            else:
+                image = denoiser(cv2.resize(f.ir, size, interpolation=cv2.INTER_AREA) if s != 1 else f.ir)
+            out.append((f.t, image, f.depth.astype(np.float64) / 1000.0))  # Frame depth is millimetres
+    return out, cam, gt
+
+
+def pair_counts(frames, cam, gt, gap: int, extractor) -> np.ndarray:
+    """Per pair: keypoints, matches, correct, image-fixed wrong ones."""
+    poses = [gt.poses[np.argmin(np.abs(gt.t - t))] for t, _, _ in frames]
+    feats = [extractor.extract(image) for _, image, _ in frames]
+    rows = []
+    for i in range(len(frames) - gap):
+        j = i + gap
+        s = feats[i].image_size[0] / cam.width
+        m = match_features(feats[i], feats[j])
+        k0, k1 = feats[i].keypoints[m.index0] / s, feats[j].keypoints[m.index1] / s
+        uv = np.round(k0).astype(int).clip(0, [cam.width - 1, cam.height - 1])
+        z = frames[i][2][uv[:, 1], uv[:, 0]]
+        ok = z > 0
+        T_j_i = invert(poses[j]) @ poses[i]
+        X = cam.backproject(k0[ok], z[ok]) @ T_j_i[:3, :3].T + T_j_i[:3, 3]
+        err = np.linalg.norm(cam.project(X) - k1[ok], axis=1) * s
+        fixed = np.linalg.norm(k1[ok] - k0[ok], axis=1) * s < FIXED_PX
+        rows.append((len(feats[i]), len(m), (err < CORRECT_PX).sum(), (fixed & (err >= CORRECT_PX)).sum()))
+    return np.array(rows)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sequences", nargs="+", type=Path, help="slam sim output folders (seq.bag and truth/)")
+    p.add_argument("--frontends", nargs="+", default=["clear-ir", ORACLE_FRONTEND])
+    p.add_argument("--resize", type=float, default=None, help="image scale (default: each frontend's own)")
+    p.add_argument("--gaps", nargs="+", type=int, default=[1, 3])
+    p.add_argument("--features", default="orb")
+    args = p.parse_args()
+    extractor = make_extractor(args.features)
+    print("| sequence | frontend | gap | keypoints | matches | correct | wrong, image-fixed |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for seq in args.sequences:
+        for frontend in args.frontends:
+            frames, cam, gt = frame_images(seq, frontend, args.resize)
+            for gap in args.gaps:
+                med = np.median(pair_counts(frames, cam, gt, gap, extractor), axis=0)
+                print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(f"{v:.0f}" for v in med) + " |")
+
+
+if __name__ == "__main__":
+    main()
