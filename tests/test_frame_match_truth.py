@@ -1,0 +1,34 @@
+"""bench.frame_match_truth: matches are scored against depth and the true poses; a pattern that keeps its pixel is
+counted as image-fixed, not as correct."""
+import cv2
+import numpy as np
+
+from bench.frame_match_truth import pair_counts
+from datasets.camera import D455_IR_640
+from datasets.trajectory import Trajectory
+from frontend.registry import make_extractor
+
+
+def test_a_sideways_step_over_a_wall_is_correct_and_a_painted_pattern_is_image_fixed():
+    cam, z, shift = D455_IR_640, 2.0, 20  # a wall 2 m away; the camera steps right so the wall moves 20 px left
+    rng = np.random.default_rng(0)
+    wall = cv2.GaussianBlur(rng.uniform(0, 255, (cam.height, cam.width + shift)).astype(np.float32), (0, 0), 2.5)
+    wall = cv2.normalize(wall, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    images = [wall[:, :cam.width].copy(), wall[:, shift:].copy()]
+    spots = [(x, y, cv2.GaussianBlur(rng.uniform(0, 255, (40, 40)).astype(np.float32), (0, 0), 1.5))
+             for x, y in zip(rng.integers(40, cam.width - 80, 12), rng.integers(40, cam.height - 80, 12))]
+    for image in images:  # a pattern painted at the same pixels in both frames, like the projector's
+        for x, y, spot in spots:
+            image[y:y + 40, x:x + 40] = cv2.normalize(spot, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    depth = np.full((cam.height, cam.width), z)
+    poses = np.stack([np.eye(4), np.eye(4)])
+    poses[1, 0, 3] = shift * z / cam.fx
+    gt = Trajectory(np.array([0.0, 0.1]), poses)
+    frames = [(0.0, images[0], depth), (0.1, images[1], depth)]
+    (n_kp, n_matches, correct, fixed), = pair_counts(frames, cam, gt, 1, make_extractor("orb"))
+    assert n_matches > 50 and correct > 0.5 * n_matches and fixed > 10
+    assert correct + fixed <= n_matches
+    # with the poses swapped for a standstill the wall's matches are no longer correct
+    (_, _, still_correct, _), = pair_counts(frames, cam, Trajectory(gt.t, np.stack([np.eye(4)] * 2)), 1,
+                                           make_extractor("orb"))
+    assert still_correct <= fixed + 5 and still_correct < 0.3 * correct
