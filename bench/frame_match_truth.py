@@ -3,7 +3,8 @@
 For frame pairs (i, i + gap) of a `slam sim` folder, each frontend's image (its preprocessing at its own scale, or
 the simulator's clean target for clean-oracle) goes through the extractor and the L2/Hamming matcher; a match is
 correct when frame i's keypoint, moved into frame i + gap with the depth stream and the ground-truth poses, lands
-within 3 px of its partner (at the scale the keypoints were found), and image-fixed when it is wrong and kept its
+within 3 px of its partner (at the scale the keypoints were found; frontend.evaluation's depth transfer, which
+also drops points hidden in the other view), and image-fixed when it is wrong and kept its
 pixel (< 2 px): the projector's pattern rides with the camera. Medians over pairs, as a Markdown table. Run:
     python -m bench.frame_match_truth SEQ_DIR [SEQ_DIR ...] [--frontends clear-ir clean-oracle] [--gaps 1 3]
 """
@@ -18,13 +19,13 @@ import numpy as np
 from datasets.bag_reader import open_recording
 from datasets.sim.truth import TruthReader
 from denoise.registry import make_denoiser
+from frontend.evaluation import CORRECT_PX, correct_matches, depth_transfers
 from frontend.matching import match_features
 from frontend.registry import make_extractor
 from slam.frontends import FRONTENDS
-from slam.geometry import invert
 from slam.pipeline import ORACLE_FRONTEND
 
-CORRECT_PX, FIXED_PX = 3.0, 2.0
+FIXED_PX = 2.0
 
 
 def frame_images(seq: Path, frontend: str, scale: float | None):
@@ -56,15 +57,11 @@ def pair_counts(frames, cam, gt, gap: int, extractor) -> np.ndarray:
         j = i + gap
         s = feats[i].image_size[0] / cam.width
         m = match_features(feats[i], feats[j])
-        k0, k1 = feats[i].keypoints[m.index0] / s, feats[j].keypoints[m.index1] / s
-        uv = np.round(k0).astype(int).clip(0, [cam.width - 1, cam.height - 1])
-        z = frames[i][2][uv[:, 1], uv[:, 0]]
-        ok = z > 0
-        T_j_i = invert(poses[j]) @ poses[i]
-        X = cam.backproject(k0[ok], z[ok]) @ T_j_i[:3, :3].T + T_j_i[:3, 3]
-        err = np.linalg.norm(cam.project(X) - k1[ok], axis=1) * s
-        fixed = np.linalg.norm(k1[ok] - k0[ok], axis=1) * s < FIXED_PX
-        rows.append((len(feats[i]), len(m), (err < CORRECT_PX).sum(), (fixed & (err >= CORRECT_PX)).sum()))
+        k0, k1 = feats[i].keypoints / s, feats[j].keypoints / s  # in IR1's full-size pixels, where depth is
+        i_to_j, _ = depth_transfers(cam, frames[i][2], frames[j][2], poses[i], poses[j])
+        correct = correct_matches(k0, k1, m, i_to_j, CORRECT_PX / s)  # 3 px at the scale they were found
+        fixed = np.linalg.norm(k1[m.index1] - k0[m.index0], axis=1) * s < FIXED_PX
+        rows.append((len(feats[i]), len(m), correct.sum(), (fixed & ~correct).sum()))
     return np.array(rows)
 
 
