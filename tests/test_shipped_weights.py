@@ -60,18 +60,19 @@ def test_shipped_zero_dce_brightens_a_dark_frame_without_blowing_it_out():
 
 def corner_scores(extractor, seed: int = 3, images: int = 12) -> tuple[float, float]:
     """(recall, precision) of an extractor's keypoints against the true corners of rendered shapes, within 3 px."""
+    from frontend.metrics import detection_precision_recall
     from frontend.synthetic_shapes import render_synthetic
 
     rng = np.random.default_rng(seed)
-    found = corners = hits = keypoints = 0
+    found = corners = hits = keypoints = 0.0
     for shape in ("polygon", "star", "checkerboard", "cube") * (images // 4):
         sample = render_synthetic(rng, 240, 320, shape)
         kp = extractor.extract(sample.image).keypoints
         if not len(kp) or not len(sample.corners):
             continue
-        d = np.linalg.norm(sample.corners[:, None] - kp[None], axis=2)
-        found, corners = found + int((d.min(1) <= 3).sum()), corners + len(sample.corners)
-        hits, keypoints = hits + int((d.min(0) <= 3).sum()), keypoints + len(kp)
+        precision, recall = detection_precision_recall(kp, sample.corners, 3.0)  # pooled below over all images
+        found, corners = found + recall * len(sample.corners), corners + len(sample.corners)
+        hits, keypoints = hits + precision * len(kp), keypoints + len(kp)
     return found / max(corners, 1), hits / max(keypoints, 1)
 
 
