@@ -90,45 +90,53 @@ class Tracker:
               image_fixed: np.ndarray | None = None, previous_inliers: int = 0) -> FrameEstimate:
         """Pose of a frame near T_pred, tracked against the local map of `ref`; given the keypoints' `image_fixed`
         mask (image_fixed_keypoints), those matches are not allowed to outvote the ones that moved.
-        `previous_inliers` (the last frame's count) tells a sudden collapse of the guided consensus: a missed turn."""
+        `previous_inliers` (the last frame's count) tells a sudden collapse of the guided consensus: a missed turn.
+        Latency per stage: every descriptor search counts as `match`, every PnP RANSAC as `pnp`, whichever branch
+        ran it."""
         c, P = self.config, self.map.points
-        lat: dict[str, float] = {}
-        t0 = time.perf_counter()
-        pids = self.local_map(ref)
-        t1 = time.perf_counter()
-        kp, pt, _ = self._search(features, T_pred, pids, radius)
+        lat = dict.fromkeys(("local_map", "match", "pnp", "refine", "search_local_map"), 0.0)
+        uv = features.keypoints.astype(np.float64)
+
+        def timed(stage, fn, *args, **kwargs):
+            t = time.perf_counter()
+            out = fn(*args, **kwargs)
+            lat[stage] += (time.perf_counter() - t) * 1e3
+            return out
+
+        def pnp(kp, pt):
+            return timed("pnp", pnp_ransac, self.K, P.position[pt], uv[kp], c.pnp_reprojection_px, c.pnp_iterations)
+
+        pids = timed("local_map", self.local_map, ref)
+        kp, pt, _ = timed("match", self._search, features, T_pred, pids, radius)
         if len(kp) < c.min_tracked:
-            kp, pt, _ = self._search(features, T_pred, pids, 2 * radius)
+            kp, pt, _ = timed("match", self._search, features, T_pred, pids, 2 * radius)
         unguided = len(kp) < c.min_tracked
         if unguided:  # the motion model is off (a sudden turn): match the local map unguided
-            kp, pt = self._match_unguided(features, pids)
-        t2 = time.perf_counter()
-        uv = features.keypoints.astype(np.float64)
-        T_pnp, pnp_inliers = pnp_ransac(self.K, P.position[pt], uv[kp], c.pnp_reprojection_px, c.pnp_iterations)
+            kp, pt = timed("match", self._match_unguided, features, pids)
+        T_pnp, pnp_inliers = pnp(kp, pt)
         if not unguided and pnp_inliers.sum() < max(c.min_tracked, c.guided_min_inlier_share * len(kp),
                                                      c.guided_min_inlier_drop * previous_inliers):
             # guided matches that agree on no pose, or far fewer than a frame ago: a turn the motion model missed
-            kp_u, pt_u = self._match_unguided(features, pids)
-            T_u, inliers_u = pnp_ransac(self.K, P.position[pt_u], uv[kp_u], c.pnp_reprojection_px, c.pnp_iterations)
+            kp_u, pt_u = timed("match", self._match_unguided, features, pids)
+            T_u, inliers_u = pnp(kp_u, pt_u)
             if inliers_u.sum() > pnp_inliers.sum():
                 kp, pt, T_pnp, pnp_inliers = kp_u, pt_u, T_u, inliers_u
         fixed = (image_fixed is not None and T_pnp is not None
                  and image_fixed[kp][pnp_inliers].mean() >= c.fixed_pattern_share)
         if fixed:  # the moved keypoints alone, searched as widely as after a loss of the motion model
             moved = np.flatnonzero(~image_fixed)
-            kp_m, pt_m, _ = self._search(features, T_pred, pids, max(radius, c.search_radius_no_motion), among=moved)
+            kp_m, pt_m, _ = timed("match", self._search, features, T_pred, pids,
+                                  max(radius, c.search_radius_no_motion), among=moved)
             if len(kp_m) < c.min_tracked:  # a fast turn: unguided, as above
-                kp_m, pt_m = self._match_unguided(features, pids, among=moved)
-            T_moved, moved_inliers = pnp_ransac(self.K, P.position[pt_m], uv[kp_m], c.pnp_reprojection_px,
-                                                c.pnp_iterations)
+                kp_m, pt_m = timed("match", self._match_unguided, features, pids, among=moved)
+            T_moved, moved_inliers = pnp(kp_m, pt_m)
             fixed = T_moved is not None and moved_inliers.sum() >= c.fixed_pattern_min_inliers
             if fixed:
                 kp, pt, T_pnp, pnp_inliers = kp_m, pt_m, T_moved, moved_inliers
         start = T_pred
         if T_pnp is not None and pnp_inliers.sum() >= 10:  # refine on the consensus alone: a large block of
             start, kp, pt = T_pnp, kp[pnp_inliers], pt[pnp_inliers]  # outliers can pull Gauss-Newton into its basin
-        t3 = time.perf_counter()
-        T, inl = refine_pose(self.K, start, P.position[pt], uv[kp], c.pixel_sigma)
+        T, inl = timed("refine", refine_pose, self.K, start, P.position[pt], uv[kp], c.pixel_sigma)
         t4 = time.perf_counter()
         kp2, pt2, visible = self._search(features, T, pids, c.refine_radius)
         if fixed:  # the second search must not bring the image-fixed matches back
@@ -139,9 +147,7 @@ class Tracker:
             kp, pt, inl = kp2, pt2, inl2
         P.n_visible[visible] += 1
         P.n_found[pt[inl]] += 1
-        t5 = time.perf_counter()
-        lat.update(local_map=(t1 - t0) * 1e3, match=(t2 - t1) * 1e3, pnp=(t3 - t2) * 1e3, refine=(t4 - t3) * 1e3,
-                   search_local_map=(t5 - t4) * 1e3)
+        lat["search_local_map"] = (time.perf_counter() - t4) * 1e3
         return FrameEstimate(T, kp[inl], pt[inl], len(kp), lat, image_fixed=image_fixed if fixed else None)
 
     def relocalise(self, features: Features, candidates: list[Keyframe]) -> tuple[FrameEstimate, Keyframe] | None:

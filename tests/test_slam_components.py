@@ -350,6 +350,19 @@ def missed_turn(rng, n):
     return m, kf, desc, T_true, project(K, invert(T_true), X)[0], project(K, np.eye(4), X)[0]
 
 
+def missed_turn_with_lookalikes(rng):
+    """missed_turn, and a frame that holds the true keypoints and, scattered within 12 px of each predicted
+    position, a look-alike keypoint (descriptor off by 0.5): (map, keyframe, T_true, true-in-image mask, features)."""
+    m, kf, desc, T_true, uv_true, uv_pred = missed_turn(rng, 300)
+    far = 0.5 * rng.normal(size=desc.shape).astype(np.float32) / np.sqrt(64)
+    lookalike = (desc + far) / np.linalg.norm(desc + far, axis=1, keepdims=True)
+    inside = np.all((uv_true > 5) & (uv_true < [635, 475]), axis=1)
+    keypoints = np.vstack([uv_true[inside], uv_pred + rng.uniform(-12, 12, uv_pred.shape)]).astype(np.float32)
+    features = Features(keypoints, np.ones(len(keypoints), np.float32),
+                        np.vstack([noisy(rng, desc[inside], 0.1), lookalike]).astype(np.float32), False, (640, 480))
+    return m, kf, T_true, inside, features
+
+
 def test_tracking_falls_back_to_unguided_matches_when_the_guided_ones_disagree():
     """A turn the motion model missed: scattered within the search radius of each predicted position sits a
     look-alike keypoint (descriptor off by 0.5), the true keypoints lie 8° of yaw away. The guided matches are
@@ -358,13 +371,7 @@ def test_tracking_falls_back_to_unguided_matches_when_the_guided_ones_disagree()
     from slam.tracking import Tracker
 
     rng = np.random.default_rng(4)
-    m, kf, desc, T_true, uv_true, uv_pred = missed_turn(rng, 300)
-    far = 0.5 * rng.normal(size=desc.shape).astype(np.float32) / np.sqrt(64)
-    lookalike = (desc + far) / np.linalg.norm(desc + far, axis=1, keepdims=True)
-    inside = np.all((uv_true > 5) & (uv_true < [635, 475]), axis=1)
-    keypoints = np.vstack([uv_true[inside], uv_pred + rng.uniform(-12, 12, uv_pred.shape)]).astype(np.float32)
-    features = Features(keypoints, np.ones(len(keypoints), np.float32),
-                        np.vstack([noisy(rng, desc[inside], 0.1), lookalike]).astype(np.float32), False, (640, 480))
+    m, kf, T_true, inside, features = missed_turn_with_lookalikes(rng)
     est = Tracker(m, K, SlamConfig(), NearestNeighbourMatcher()).track(features, np.eye(4), kf, 15.0)
     assert est.n_inliers > 0.8 * inside.sum()
     assert np.linalg.norm(est.T_world_cam[:3, 3] - T_true[:3, 3]) < 0.01
@@ -393,3 +400,29 @@ def test_tracking_rematches_unguided_when_the_guided_consensus_collapses():
     assert est.n_inliers > 0.8 * len(inside)
     assert np.linalg.norm(est.T_world_cam[:3, 3] - T_true[:3, 3]) < 0.01
     assert np.degrees(rotation_angle(est.T_world_cam[:3, :3].T @ T_true[:3, :3])) < 0.2
+
+
+def test_tracker_latency_counts_each_stage_where_it_ran(monkeypatch):
+    """The unguided re-match runs between two PnPs; its cost is `match`, not `pnp` (an unguided match slowed by
+    40 ms shows up in `match`, and `pnp` stays the PnP calls alone)."""
+    import time as time_module
+
+    import slam.tracking as tracking
+    from slam.config import SlamConfig
+
+    rng = np.random.default_rng(4)
+    m, kf, T_true, inside, features = missed_turn_with_lookalikes(rng)
+    real_unguided = tracking.Tracker._match_unguided
+    calls = []
+
+    def slow_unguided(self, *args, **kwargs):
+        calls.append(1)
+        time_module.sleep(0.04)
+        return real_unguided(self, *args, **kwargs)
+
+    monkeypatch.setattr(tracking.Tracker, "_match_unguided", slow_unguided)
+    est = tracking.Tracker(m, K, SlamConfig(), NearestNeighbourMatcher()).track(features, np.eye(4), kf, 15.0)
+    assert len(calls) == 1  # the guided matches agreed on no pose: one unguided re-match
+    assert est.latency_ms["match"] >= 40.0
+    assert est.latency_ms["pnp"] < 20.0
+    assert set(est.latency_ms) == {"local_map", "match", "pnp", "refine", "search_local_map"}
