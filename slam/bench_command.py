@@ -207,11 +207,21 @@ def rendered(folder: Path, argv: list[str]) -> bool:
     return [a for a in have if a != "--no-color"] == strip and ("--no-color" in argv or "--no-color" not in have)
 
 
+def keep_out_of_git(cache: Path) -> None:
+    """A `*` .gitignore in the sequence cache (as `python -m venv` does): a bench folder inside a repository keeps
+    its tables and reports under version control but never its hundreds of MB of rendered bags."""
+    cache.mkdir(parents=True, exist_ok=True)
+    ignore = cache / ".gitignore"
+    if not ignore.exists():
+        atomic_write_text(ignore, "# rendered by slam bench, remade on demand\n*\n")
+
+
 def render(sequence: Sequence, settings: Settings, color: bool, log) -> Path | None:
     """The sequence's bag, rendered now unless a matching render is cached; None if rendering was interrupted."""
     from datasets.sim import command as sim
 
     folder = settings.sequences / sequence.name
+    keep_out_of_git(settings.sequences)
     argv = sim_argv(sequence, settings, color)
     if rendered(folder, argv):
         return folder / "seq.bag"

@@ -192,6 +192,7 @@ def test_tiny_bench_tables_match_the_run_reports(tiny_bench):
     assert not (out / "runs" / "test-office_fb_ell_seed0" / "zero-dce").exists()
     results = json.loads((out / "results.json").read_text())
     assert results["bench"]["runs_run"] == 3 and results["bench"]["sequences_rendered"] == 1
+    assert (out / "sequences" / ".gitignore").read_text().splitlines()[-1] == "*"  # the bags stay out of git
     oracle = json.loads((out / "runs" / "test-office_fb_ell_seed0" / ORACLE_FRONTEND / "report.json").read_text())
     raw = json.loads((out / "runs" / "test-office_fb_ell_seed0" / "raw-ir" / "report.json").read_text())
     assert oracle["frontend"] == ORACLE_FRONTEND and oracle["bag"] == raw["bag"]
