@@ -11,7 +11,7 @@ included: the SLAM's own ceiling, so a failing row tells a denoiser that falls s
 
 Outputs: DIR/table.md, table.csv (one row per cell: scene, sequence, light, frontend, variant over the seeds),
 results.json (the bench settings, cells, issue-5 targets and every run with its report), plots/*.png (top views).
-Resumable: a run whose report.json is complete and whose options match is not run again.
+Resumable: a run whose report.json is complete and whose options, weights and code match is not run again.
 
 --quick: test-office only, one seed, frontends raw-ir, ir-classical, clear-ir and rgb, images at half size,
 sequences at 5 fps (--decimate 6), the ablations at ELL only. The full bench (defaults) is all three test scenes,
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import hashlib
 import io
 import json
@@ -237,10 +238,32 @@ def render(sequence: Sequence, settings: Settings, color: bool, log) -> Path | N
     return folder / "seq.bag"
 
 
+def source_sha256(roots: list[Path]) -> str:
+    """sha256 over the Python sources under `roots` (relative paths and contents, in sorted order)."""
+    digest = hashlib.sha256()
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            digest.update(f"{root.name}/{path.relative_to(root).as_posix()}\0".encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+@functools.cache
+def code_sha256() -> str:
+    """The toolkit code a run executes (datasets, denoise, frontend, slam), so a run made by other code is run
+    again instead of being reused with stale figures."""
+    import datasets
+    import denoise
+    import frontend
+
+    return source_sha256([Path(m.__file__).parent for m in (datasets, denoise, frontend)] + [Path(__file__).parent])
+
+
 def run_record(options: RunOptions, bag: Path, weights_sha256: str | None) -> dict:
-    """What a run's result depends on: its options, its recording and the denoiser weights (None: not learned)."""
+    """What a run's result depends on: its options, its recording, the denoiser weights (None: not learned) and the
+    code."""
     return {"bag": str(bag), **{k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(options).items()},
-            "image_scale": image_scale(options), "weights_sha256": weights_sha256}
+            "image_scale": image_scale(options), "weights_sha256": weights_sha256, "code_sha256": code_sha256()}
 
 
 def finished(run_dir: Path, record: dict) -> dict | None:

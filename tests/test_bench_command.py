@@ -133,8 +133,23 @@ def test_a_run_is_finished_only_if_complete_with_the_same_options_and_weights(tm
     assert bench.finished(tmp_path, bench.run_record(options, bag, "ab12")) == rep
     assert bench.finished(tmp_path, bench.run_record(RunOptions(frontend="clear-ir", resize=0.25), bag, "ab12")) is None
     assert bench.finished(tmp_path, bench.run_record(options, bag, "cd34")) is None  # retrained weights: run again
+    with pytest.MonkeyPatch.context() as mp:  # other code: run again
+        mp.setattr(bench, "code_sha256", lambda: "0" * 64)
+        assert bench.finished(tmp_path, bench.run_record(options, bag, "ab12")) is None
     (tmp_path / "report.json").write_text(json.dumps(rep | {"interrupted": True}))
     assert bench.finished(tmp_path, made) is None
+
+
+def test_source_hash_follows_python_sources_only(tmp_path):
+    (tmp_path / "pkg" / "sub").mkdir(parents=True)
+    (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
+    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
+    first = bench.source_sha256([tmp_path / "pkg"])
+    (tmp_path / "pkg" / "notes.md").write_text("not code")
+    assert bench.source_sha256([tmp_path / "pkg"]) == first
+    (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 3\n")
+    assert bench.source_sha256([tmp_path / "pkg"]) != first
+    assert len(bench.code_sha256()) == 64
 
 
 def test_top_view_draws_each_estimate():
