@@ -15,6 +15,7 @@ import torch
 
 from frontend.features import Features
 
+DENSE_PAIR_SHARE = 1 / 6  # radius_pairs tests every pair when its cells would gather more than this share of them
 _PAIR_BLOCK_BYTES = 1 << 18  # descriptor rows gathered per block in pair_distances: the block stays in cache
 
 
@@ -170,7 +171,9 @@ def radius_pairs(query_xy: np.ndarray, train_xy: np.ndarray, radius: float) -> t
     """All (i_query, i_train) with ‖query_xy − train_xy‖ <= radius, through a grid of radius-sized cells.
 
     Query cells are keyed row-major, so the 3 cells of a row next to a train point are one sorted run: three
-    searchsorted ranges per train point instead of nine (2× faster at ~700 keypoints × 1500 map points).
+    searchsorted ranges per train point instead of nine (2× faster at ~700 keypoints × 1500 map points). When the
+    cells hold more than a sixth of all query × train pairs (a wide radius on a small image), testing every pair is
+    cheaper than gathering the candidates (3.7 against 8 ms at 600 × 1300, radius 40 px on 320×240).
     """
     if len(query_xy) == 0 or len(train_xy) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -187,6 +190,10 @@ def radius_pairs(query_xy: np.ndarray, train_xy: np.ndarray, radius: float) -> t
     total = int(counts.sum())
     if total == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if total > DENSE_PAIR_SHARE * len(query_xy) * len(train_xy):
+        d2 = (query_xy[:, None, 0] - train_xy[None, :, 0]) ** 2
+        d2 += (query_xy[:, None, 1] - train_xy[None, :, 1]) ** 2
+        return np.divmod(np.flatnonzero(d2 <= radius * radius), len(train_xy))
     iq = order[np.arange(total) - np.repeat(np.cumsum(counts) - counts - lo, counts)]
     it = np.repeat(np.tile(np.arange(len(train_xy)), 3), counts)
     d = query_xy[iq] - train_xy[it]
@@ -236,11 +243,9 @@ class NearestNeighbourMatcher:
         best_t = np.argmin(D, axis=1)
         rows = np.arange(len(query))
         d1 = D[rows, best_t]
-        if D.shape[1] > 1:
-            d2 = np.partition(D, 1, axis=1)[:, 1]
-        else:
-            d2 = np.full(len(query), np.inf, np.float32)
         mutual = np.argmin(D, axis=0)[best_t] == rows
+        D[rows, best_t] = np.inf  # the runner-up is the row minimum without the best (5× faster than a partition)
+        d2 = D.min(axis=1)
         ok = mutual & (d1 <= self._limit(query)) & (d1 < self.ratio * d2)
         return np.stack([rows[ok], best_t[ok]], axis=1).astype(np.int64)
 

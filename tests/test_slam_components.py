@@ -33,12 +33,14 @@ def noisy(rng, d, sigma=0.2):
 
 
 # ---- matching ---------------------------------------------------------------------------------------------------
-def test_radius_pairs_equal_brute_force():
+@pytest.mark.parametrize("radius", [9.0, 60.0])  # through the grid's candidates; testing every pair (wide radius)
+def test_radius_pairs_equal_brute_force(radius):
     rng = np.random.default_rng(0)
-    q, t = rng.uniform(0, 200, (300, 2)), rng.uniform(0, 200, (200, 2))
-    iq, it = radius_pairs(q, t, 9.0)
-    d = np.linalg.norm(q[:, None] - t[None], axis=2)
-    assert {(a, b) for a, b in zip(iq, it)} == {tuple(p) for p in np.argwhere(d <= 9.0)}
+    q, t = rng.uniform(0, 200, (300, 2)).astype(np.float32), rng.uniform(0, 200, (200, 2))
+    iq, it = radius_pairs(q, t, radius)
+    d = np.sqrt(((q[:, None].astype(np.float64) - t[None]) ** 2).sum(2))
+    assert iq.dtype == it.dtype == np.int64
+    assert sorted(zip(iq.tolist(), it.tolist())) == sorted(map(tuple, np.argwhere(d <= radius).tolist()))
 
 
 def test_matcher_finds_true_partners_and_is_one_to_one():
