@@ -80,13 +80,18 @@ class LoopCloser:
     def verify(self, kf: Keyframe, cand: Keyframe) -> LoopHypothesis | None:
         """The query keyframe's pose in the candidate's map, from PnP RANSAC on descriptor matches to the
         candidate's points and a projection search of the candidate's neighbourhood, refined by motion-only BA;
-        in monocular mode the scale between the two sides from the depth ratios of points both sides have."""
+        in monocular mode the scale between the two sides from the depth ratios of points both sides have.
+        Pairs that kept their pixel are left out: what the projector paints (dots, a denoiser's residue of them)
+        matches across any two keyframes at the same pixel and would place the query at the candidate's pose (on
+        CLEAR-IR SQ1 ELL, RGB-D, 26 of 28 verified loops); a revisit of the very same pose is missed for it."""
         c, P = self.config, self.map.points
         kp_b = np.flatnonzero(cand.point_ids >= 0)
         pairs = self.matcher.match(kf.features.descriptors, cand.features.descriptors[kp_b])
+        uv = kf.features.keypoints.astype(np.float64)
+        still = np.linalg.norm(uv[pairs[:, 0]] - cand.features.keypoints[kp_b[pairs[:, 1]]], axis=1)
+        pairs = pairs[still >= c.fixed_pattern_px]  # the projector's pattern: it says "the candidate's pose"
         if len(pairs) < c.loop_min_matches:
             return None
-        uv = kf.features.keypoints.astype(np.float64)
         X = P.position[cand.point_ids[kp_b[pairs[:, 1]]]]
         T_w_a, inl = pnp_ransac(self.K, X, uv[pairs[:, 0]], c.pnp_reprojection_px, c.loop_ransac_iterations)
         if T_w_a is None or inl.sum() < c.loop_min_inliers // 2:

@@ -273,3 +273,17 @@ def test_monocular_initialisation_ignores_pairs_fixed_in_the_image(world):
     slam, gt, results = run(world, "sq1", "mono", features_hook=projector_fixed(400, 256))
     assert first_ok(results) < 15
     assert slam.stats.n_tracked > 0.9 * len(results)
+
+
+@pytest.mark.slow
+def test_loops_are_not_found_in_the_projector_pattern(world, vocabulary):
+    """Image-fixed keypoints match at the same pixel in every keyframe, so place recognition proposes loops
+    everywhere and, left in verification, they place the query at the candidate's pose. Every verified loop must
+    instead agree with the true relative pose."""
+    slam, gt, _ = run(world, "sq2", "rgbd", vocabulary, features_hook=projector_fixed(400, 256))
+    loops = slam.loop_closures
+    assert loops
+    for lc in loops:
+        a, b = (gt.poses[np.argmin(np.abs(gt.t - slam.map.keyframes[k].t))] for k in (lc.match_kf, lc.query_kf))
+        true = np.linalg.inv(a) @ b
+        assert np.linalg.norm(true[:3, 3] - lc.T_match_query[:3, 3]) < 0.1, (lc.match_kf, lc.query_kf)
