@@ -1,4 +1,5 @@
-"""Shared pytest fixtures. bag_*: small RealSense rigs, frames and hand-built bags for the bag I/O tests."""
+"""Shared pytest fixtures. bag_*: small RealSense rigs, frames and hand-built bags for the bag I/O tests;
+rs_paced_pipeline: librealsense playback of a bag we wrote."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -113,3 +114,22 @@ class BagMessages:
 def bag_msgs() -> Callable[[str], BagMessages]:
     """bag_msgs(fmt) -> BagMessages for "ros1" or "ros2"."""
     return BagMessages
+
+
+@pytest.fixture
+def rs_paced_pipeline() -> Callable[[Path], object]:
+    """rs_paced_pipeline(path) -> a started pyrealsense2 pipeline playing the bag at the reader's pace (skips
+    without pyrealsense2). Real time goes off on the resolved device before streaming starts, and pipeline.start
+    reuses that device: turned off after start, a loaded machine let the player, at the recorded rate meanwhile,
+    overwrite the first frame in the pipeline's one-frame queue (seen in CI)."""
+    rs = pytest.importorskip("pyrealsense2", exc_type=ImportError)
+
+    def start(path: Path):
+        config = rs.config()
+        config.enable_device_from_file(str(path), repeat_playback=False)
+        pipeline = rs.pipeline()
+        config.resolve(rs.pipeline_wrapper(pipeline)).get_device().as_playback().set_real_time(False)
+        pipeline.start(config)
+        assert not pipeline.get_active_profile().get_device().as_playback().is_real_time()
+        return pipeline
+    return start

@@ -74,15 +74,12 @@ def test_bag_round_trip_adds_the_denoised_topic_and_keeps_every_stream(tmp_path,
     assert all(np.array_equal(d, remover(f.ir)) for d, f in zip(denoised, frames))
 
 
-def test_librealsense_output_still_plays_back_in_librealsense(tmp_path, slam, bag_rig, bag_make_frames):
-    rs = pytest.importorskip("pyrealsense2", exc_type=ImportError)
+def test_librealsense_output_still_plays_back_in_librealsense(tmp_path, slam, bag_rig, bag_make_frames,
+                                                              rs_paced_pipeline):
     frames = bag_make_frames(bag_rig, 3, emitter=lambda i: True)
     _write_bag(tmp_path / "in.bag", bag_rig, frames, LIBREALSENSE, "ros1")
     assert slam(tmp_path / "in.bag", "--model", "raw", "--out", tmp_path / "out.bag")[0] == 0
-    config = rs.config()
-    config.enable_device_from_file(str(tmp_path / "out.bag"), repeat_playback=False)
-    pipeline = rs.pipeline()
-    pipeline.start(config).get_device().as_playback().set_real_time(False)
+    pipeline = rs_paced_pipeline(tmp_path / "out.bag")
     played = []
     try:
         while True:

@@ -18,17 +18,12 @@ except ImportError as err:  # the wheel needs Debian's libusb-1.0-0 at import ti
                 f"and `pip install pyrealsense2`", allow_module_level=True)
 
 
-def _play(path, expected: int):
-    """Every frameset of a bag, decoded by librealsense, as plain numpy/python values (after `expected` frames
-    it waits only briefly for any surplus one)."""
-    config = rs.config()
-    config.enable_device_from_file(str(path), repeat_playback=False)
-    pipeline = rs.pipeline()
-    profile = pipeline.start(config)
-    profile.get_device().as_playback().set_real_time(False)
+def _play(pipeline, expected: int):
+    """Every frameset of a started playback pipeline (rs_paced_pipeline), decoded by librealsense, as plain
+    numpy/python values (after `expected` frames it waits only briefly for any surplus one)."""
+    profile = pipeline.get_active_profile()
     out = {"frames": [], "profile": {}}
-    try:  # read frames at once: until real time is off the player runs at the recorded rate, and queries of the
-        # profile here cost enough under load for a frame to be overwritten in the pipeline's one-frame queue
+    try:  # read frames at once: queries of the profile here cost enough under load to matter
         while True:
             ok, frames = pipeline.try_wait_for_frames(3000 if len(out["frames"]) < expected else 300)
             if not ok:
@@ -61,13 +56,13 @@ def _play(path, expected: int):
 
 
 @pytest.mark.parametrize("trailer", [True, False], ids=["librealsense>=2.49", "older"])
-def test_pyrealsense2_plays_our_bag_back(tmp_path, bag_rig, bag_make_frames, trailer):
+def test_pyrealsense2_plays_our_bag_back(tmp_path, bag_rig, bag_make_frames, rs_paced_pipeline, trailer):
     frames = bag_make_frames(bag_rig, 6)
     path = tmp_path / "viewer.bag"
     with BagWriter(path, bag_rig, layout=LIBREALSENSE, depth_units_trailer=trailer) as w:
         for f in frames:
             w.write(f)
-    played = _play(path, len(frames))
+    played = _play(rs_paced_pipeline(path), len(frames))
     got = played["frames"]
     assert [g["number"] for g in got] == [f.index for f in frames]
     for want, have in zip(frames, got):
@@ -86,7 +81,7 @@ def test_pyrealsense2_plays_our_bag_back(tmp_path, bag_rig, bag_make_frames, tra
     assert profile["name"] == "Intel RealSense D455"
 
 
-def test_streams_the_frames_lack_are_not_described(tmp_path, bag_rig, bag_make_frames):
+def test_streams_the_frames_lack_are_not_described(tmp_path, bag_rig, bag_make_frames, rs_paced_pipeline):
     """The rig has IR2 and colour but the frames carry only IR1 and depth: a described stream that never delivers
     would stall librealsense's pipeline, so the bag must describe only what it holds."""
     from dataclasses import replace
@@ -96,11 +91,8 @@ def test_streams_the_frames_lack_are_not_described(tmp_path, bag_rig, bag_make_f
     with BagWriter(path, bag_rig, layout=LIBREALSENSE) as w:
         for f in frames:
             w.write(f)
-    config = rs.config()
-    config.enable_device_from_file(str(path), repeat_playback=False)
-    pipeline = rs.pipeline()
-    profile = pipeline.start(config)
-    profile.get_device().as_playback().set_real_time(False)
+    pipeline = rs_paced_pipeline(path)
+    profile = pipeline.get_active_profile()
     try:
         kinds = sorted((s.stream_type().name, s.stream_index()) for s in profile.get_streams())
         got = []
