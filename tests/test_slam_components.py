@@ -8,6 +8,7 @@ from datasets.errors import InputError
 from datasets.sim.trajectories import decimate, make_trajectory
 from datasets.trajectory import Trajectory
 from frontend.features import Features
+from frontend.matching import best_per_group
 from slam.depth import depth_at_keypoints
 from slam.evaluation import ate
 from slam.geometry import invert, project, rotation_angle, se3_exp, similarity, split_similarity
@@ -41,6 +42,24 @@ def test_radius_pairs_equal_brute_force(radius):
     d = np.sqrt(((q[:, None].astype(np.float64) - t[None]) ** 2).sum(2))
     assert iq.dtype == it.dtype == np.int64
     assert sorted(zip(iq.tolist(), it.tolist())) == sorted(map(tuple, np.argwhere(d <= radius).tolist()))
+    assert np.all(np.diff(it) >= 0)  # train-major: what lets best_per_group skip its sort
+
+
+@pytest.mark.parametrize("grouped", [True, False])
+def test_best_per_group_takes_the_first_pair_at_each_minimum(grouped):
+    """Integer (Hamming) distances tie often; both paths (segment minima on grouped pairs, a sort otherwise) must
+    pick, per group, the earliest pair at the smallest distance and report the runner-up as a lexsort does."""
+    rng = np.random.default_rng(3)
+    group = rng.integers(0, 300, 4000)
+    group = np.sort(group) if grouped else group
+    dist = rng.integers(0, 6, 4000).astype(np.float32)
+    pick, d1, d2 = best_per_group(group, dist)
+    order = np.lexsort((np.arange(len(group)), dist, group))
+    g = group[order]
+    first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    has_second = np.r_[g[first[:-1] + 1] == g[first[:-1]], first[-1] + 1 < len(g) and g[-1] == g[first[-1]]]
+    assert np.array_equal(pick, order[first]) and np.array_equal(d1, dist[order[first]])
+    assert np.array_equal(d2, np.where(has_second, dist[order[np.minimum(first + 1, len(g) - 1)]], np.inf))
 
 
 def test_matcher_finds_true_partners_and_is_one_to_one():
