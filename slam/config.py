@@ -62,6 +62,7 @@ class SlamConfig:
     loop_min_matches: int = 30
     loop_min_inliers: int = 30
     loop_ransac_iterations: int = 200
+    loop_group_size: int = 2  # loops GNC refused are accepted together once this many agree pairwise (PCM)
     reloc_candidates: int = 5
     reloc_min_inliers: int = 30
     reinitialise_when_lost: bool = True  # restart mapping at the motion model's pose when relocalisation fails

@@ -6,8 +6,8 @@ of the query's keypoints against the candidate's points, a projection search of 
 motion-only BA, plus (monocular) the scale between the two sides from depth ratios, which makes it a Sim(3); RGB-D
 loops are SE(3). Reprojection-based, because 3-D point clouds of a monocular map are too noisy in depth for an
 accurate 3-D-3-D fit. The relative transform becomes a loop edge; GNC over the keyframe pose graph keeps it or
-rejects it; an accepted loop moves keyframes and points (each point with its reference keyframe) and fuses the
-duplicated points across the loop.
+rejects it, and refused loops that agree pairwise with each other (PCM) are accepted together; an accepted loop moves
+keyframes and points (each point with its reference keyframe) and fuses the duplicated points across the loop.
 """
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ import numpy as np
 from slam.config import SlamConfig
 from slam.geometry import invert, similarity, split_similarity, transform
 from slam.local_mapping import fuse_points_into, visible_mask
+from slam.loop_consistency import ConsistencyOptions, LoopMeasurement, consistency_graph, maximum_clique
 from slam.map import Keyframe, Map
 from slam.matcher import Matcher
 from slam.place_recognition import KeyframeDatabase
@@ -27,6 +28,7 @@ from slam.results import LoopClosure
 
 
 LOOP_COOLDOWN_KEYFRAMES = 10  # no new detection this soon after a closed loop (ORB-SLAM's rule)
+MAX_WAITING_LOOPS = 50  # refused loops kept for the pairwise-consistency test, newest first
 
 
 @dataclass
@@ -46,8 +48,10 @@ class LoopCloser:
         self.loops: list[LoopClosure] = []
         self._groups: list[tuple[set[int], int]] = []
         self._last_loop_kf = -(10**9)
+        self._waiting: list[LoopClosure] = []  # verified loops GNC refused, for the pairwise-consistency test
         # translation sigmas as a share of the median keyframe spacing: the same in metres and monocular units
         self.pose_graph_options = PoseGraphOptions(translation_sigma=0.1)
+        self.consistency_options = ConsistencyOptions()
 
     # ---- detection -------------------------------------------------------------------------------------------
     def detect(self, kf: Keyframe) -> list[int]:
@@ -145,28 +149,51 @@ class LoopCloser:
                  external: bool) -> LoopClosure:
         """Add a loop edge, optimise the pose graph robustly and, if GNC keeps the edge, correct the map.
 
-        Accepted loops stay in later optimisations, re-expressed in the corrected map (their scale and offset are
-        consumed by the correction); a rejected loop changes nothing and is not tried again.
+        A loop GNC refuses waits: once enough waiting loops agree pairwise (PCM), the largest such set goes in as
+        trusted loops, since it is then the drifted odometry between the two places that is wrong, not the loops.
+        Accepted loops stay in later optimisations, re-expressed in the corrected map; waiting loops are dropped
+        when the map is corrected (their scale and offset refer to the map before).
         """
         loop = LoopClosure(query_kf, match_kf, S_match_query.copy(), n_inliers, False, external)
+        self.loops.append(loop)
+        poses = np.stack([k.T_world_cam for k in self.map.keyframes])
+        step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
+        unit = float(np.median(step)) if len(step) and np.median(step) > 0 else 1.0
+        if self._correct(poses, unit, [loop], trusted=False):
+            return loop
+        group = self._consistent_group(loop, poses, unit)
+        if len(group) >= self.config.loop_group_size and self._correct(poses, unit, group, trusted=True):
+            return loop
+        self._waiting = (self._waiting + [loop])[-MAX_WAITING_LOOPS:]
+        return loop
+
+    def _correct(self, poses: np.ndarray, unit: float, new: list[LoopClosure], trusted: bool) -> bool:
+        """Optimise the pose graph with the accepted loops and `new` ones; if the new ones are kept, apply it."""
         kfs = self.map.keyframes
-        poses = np.stack([k.T_world_cam for k in kfs])
         odometry = [PoseGraphEdge(k - 1, k, relative(poses[k - 1], poses[k])) for k in range(1, len(kfs))]
         kept = [lc for lc in self.loops if lc.accepted]
         edges = [PoseGraphEdge(lc.match_kf, lc.query_kf, relative(poses[lc.match_kf], poses[lc.query_kf]))
                  for lc in kept]
-        edges.append(PoseGraphEdge(match_kf, query_kf, S_match_query))
-        step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
-        unit = float(np.median(step)) if len(step) and np.median(step) > 0 else 1.0
+        edges += [PoseGraphEdge(lc.match_kf, lc.query_kf, lc.T_match_query) for lc in new]
         result = optimise_pose_graph(poses, odometry, edges, self.similarity_mode, self.pose_graph_options,
-                                     length_unit=unit)
-        self.loops.append(loop)
-        if result.loop_inliers[-1]:
-            loop.accepted = True
-            for lc, ok in zip(kept, result.loop_inliers[:-1]):
-                lc.accepted = bool(ok)
-            self._apply(result.S_world_node)
-        return loop
+                                     length_unit=unit,
+                                     trusted_loops=tuple(range(len(kept), len(edges))) if trusted else ())
+        if not result.loop_inliers[len(kept):].all():
+            return False
+        for lc, ok in zip(kept, result.loop_inliers[:len(kept)]):
+            lc.accepted = bool(ok)
+        for lc in new:
+            lc.accepted = True
+        self._waiting = []
+        self._apply(result.S_world_node)
+        return True
+
+    def _consistent_group(self, loop: LoopClosure, poses: np.ndarray, unit: float) -> list[LoopClosure]:
+        """The largest set of waiting loops that agree pairwise with each other and with `loop`, `loop` included."""
+        candidates = self._waiting + [loop]
+        measured = [LoopMeasurement(lc.match_kf, lc.query_kf, lc.T_match_query) for lc in candidates]
+        adjacency = consistency_graph(measured, poses, self.similarity_mode, unit, self.consistency_options)
+        return [candidates[i] for i in maximum_clique(adjacency, containing=len(candidates) - 1)]
 
     def _apply(self, S_world_kf: np.ndarray) -> None:
         """Move keyframes to their optimised poses; points ride along with their reference keyframes."""

@@ -1,9 +1,10 @@
 """Robust pose-graph optimisation of keyframes in GTSAM: SE(3) for RGB-D, Sim(3) for monocular maps.
 
-Odometry edges between consecutive keyframes are trusted (GNC known inliers); loop edges go through graduated non-convexity with a
-truncated-least-squares loss (Yang et al. 2020, "Graduated Non-Convexity for Robust Spatial Perception"), which drives
-the weight of a loop that contradicts the rest of the graph to zero. Those are reported as rejected. (GNC replaces
-any robust kernel with its own weights, so every edge here carries a plain Gaussian noise model.)
+Odometry edges between consecutive keyframes are trusted (GNC known inliers), as are loops the caller vouches for;
+other loop edges go through graduated non-convexity with a truncated-least-squares loss (Yang et al. 2020,
+"Graduated Non-Convexity for Robust Spatial Perception"), which drives the weight of a loop that contradicts the rest
+of the graph to zero. Those are reported as rejected. (GNC replaces any robust kernel with its own weights, so every
+edge here carries a plain Gaussian noise model.)
 """
 from __future__ import annotations
 
@@ -57,10 +58,11 @@ def _from_gtsam(value, similarity_mode: bool) -> np.ndarray:
 
 def optimise_pose_graph(S_world_node: np.ndarray, odometry: list[PoseGraphEdge], loops: list[PoseGraphEdge],
                         similarity_mode: bool, options: PoseGraphOptions = PoseGraphOptions(),
-                        length_unit: float = 1.0) -> PoseGraphResult:
+                        length_unit: float = 1.0, trusted_loops: tuple[int, ...] = ()) -> PoseGraphResult:
     """Optimise node poses given trusted odometry and candidate loops; node 0 is held fixed.
 
-    length_unit scales the translation sigmas (monocular maps have an arbitrary unit of length).
+    length_unit scales the translation sigmas (monocular maps have an arbitrary unit of length); trusted_loops
+    index loops that GNC must keep (a set already shown consistent by other means).
     """
     o = options
     sig = [o.rotation_sigma] * 3 + [o.translation_sigma * length_unit] * 3 + ([o.scale_sigma] if similarity_mode else [])
@@ -84,7 +86,7 @@ def optimise_pose_graph(S_world_node: np.ndarray, odometry: list[PoseGraphEdge],
     lm.setMaxIterations(o.max_iterations)
     params = gtsam.GncLMParams(lm)
     params.setLossType(gtsam.GncLossType.TLS)
-    params.setKnownInliers(list(range(n_trusted)))
+    params.setKnownInliers(list(range(n_trusted)) + [n_trusted + i for i in trusted_loops])
     optimizer = gtsam.GncLMOptimizer(graph, values, params)
     optimizer.setInlierCostThresholdsAtProbability(o.inlier_probability)
     result = optimizer.optimize()

@@ -1,5 +1,7 @@
 """Unit tests of the SLAM building blocks: matching, two-view geometry, pose refinement, map bookkeeping,
 bag-of-words vocabulary and the robust pose graph."""
+import itertools
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from frontend.matching import best_per_group
 from slam.depth import depth_at_keypoints
 from slam.evaluation import ate
 from slam.geometry import invert, project, rotation_angle, se3_exp, similarity, split_similarity
+from slam.loop_consistency import LoopMeasurement, consistency_graph, maximum_clique
 from slam.map import Map
 from slam.matcher import NearestNeighbourMatcher, radius_pairs
 from slam.place_recognition import KeyframeDatabase
@@ -308,15 +311,15 @@ def test_database_ranks_the_same_place_first():
 
 
 # ---- pose graph -------------------------------------------------------------------------------------------------
-def drifted_sq2(similarity_mode):
-    """SQ2 keyframes with odometry that drifts (a yaw bias and, for Sim(3), a scale creep), true loops between laps
-    and five false loops with random wrong relative poses between far-apart keyframes."""
+def drifted_sq2(similarity_mode, yaw_bias=0.004):
+    """SQ2 keyframes with odometry that drifts (a yaw bias in rad per keyframe and, for Sim(3), a scale creep), true
+    loops between laps and five false loops with random wrong relative poses between far-apart keyframes."""
     gt = decimate(make_trajectory("sq2", np.zeros(2), 1.3, np.array([3.0, 0.5, 0.5])), 15)
     P, n = gt.poses, len(gt)
     rng = np.random.default_rng(10)
     est, odometry = [P[0]], []
     for i in range(1, n):
-        rel = relative(P[i - 1], P[i]) @ se3_exp(np.r_[rng.normal(0, 0.003, 3) + [0, 0.004, 0],
+        rel = relative(P[i - 1], P[i]) @ se3_exp(np.r_[rng.normal(0, 0.003, 3) + [0, yaw_bias, 0],
                                                        rng.normal(0, 0.005, 3)])
         if similarity_mode:
             rel = rel @ np.diag([1.01, 1.01, 1.01, 1.0])
@@ -356,6 +359,41 @@ def test_pose_graph_closes_loops_and_rejects_false_ones(similarity_mode):
     assert clean.loop_inliers.all()
     assert robust.loop_inliers[: len(loops)].all() and not robust.loop_inliers[len(loops):].any()
     assert err(rigid_part(robust.S_world_node)) < 1.1 * err(rigid_part(clean.S_world_node)) + 0.005
+
+
+@pytest.mark.parametrize("similarity_mode", [False, True])
+def test_pairwise_consistency_keeps_the_true_loops_gnc_refuses(similarity_mode):
+    """Odometry drifting 1.1° a keyframe: by the second lap GNC refuses every true loop, but the true loops agree
+    with each other round the short cycles between them and the false ones agree with none; trusted, the true
+    set removes most of the drift."""
+    gt, est, odometry, loops, false = drifted_sq2(similarity_mode, yaw_bias=0.02)
+    align = "sim3" if similarity_mode else "se3"
+    drift = ate(gt, Trajectory(gt.t, est), align).stats.rmse
+    assert not optimise_pose_graph(est, odometry, loops + false, similarity_mode).loop_inliers.any()
+    unit = float(np.median(np.linalg.norm(np.diff(est[:, :3, 3], axis=0), axis=1)))
+    measured = [LoopMeasurement(e.i, e.j, e.S_i_j) for e in loops + false]
+    adjacency = consistency_graph(measured, est, similarity_mode, unit)
+    assert adjacency[: len(loops), : len(loops)].sum() == len(loops) * (len(loops) - 1)
+    assert not adjacency[len(loops):].any()
+    group = maximum_clique(adjacency, containing=len(loops) - 1)
+    assert group == list(range(len(loops)))
+    closed = optimise_pose_graph(est, odometry, loops, similarity_mode, trusted_loops=tuple(group))
+    assert ate(gt, Trajectory(gt.t, rigid_part(closed.S_world_node)), align).stats.rmse < 0.15 * drift
+
+
+def test_maximum_clique_equals_brute_force():
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        n = int(rng.integers(1, 11))
+        upper = np.triu(rng.random((n, n)) < rng.uniform(0.2, 0.9), 1)
+        adjacency = upper | upper.T
+        containing = int(rng.integers(n))
+        best = max((s for s in itertools.chain.from_iterable(itertools.combinations(range(n), k)
+                                                              for k in range(1, n + 1))
+                    if containing in s and all(adjacency[a, b] for a, b in itertools.combinations(s, 2))), key=len)
+        group = maximum_clique(adjacency, containing)
+        assert len(group) == len(best) and containing in group
+        assert all(adjacency[a, b] for a, b in itertools.combinations(group, 2))
 
 
 def missed_turn(rng, n):

@@ -214,6 +214,23 @@ def test_false_loops_are_rejected(drifting_sq2):
         lc.accepted for lc in drifting_sq2[0][0].loop_closures)
 
 
+@pytest.mark.slow
+def test_loops_that_agree_pairwise_close_what_gnc_refuses(world, vocabulary):
+    """A focal length 8% off: by the second lap the monocular odometry has drifted so far that GNC refuses every
+    true loop on its own; the loops agree with each other round short cycles, and accepted together they remove it."""
+    true_cam = dataclasses.replace(CAM, fx=CAM.fx * 1.08, fy=CAM.fy * 1.08)
+    errors = {}
+    for group in (2, 10**6):  # pairwise consistency on, and off (no group is ever that large)
+        slam, gt, _ = run(world, "sq2", "mono", vocabulary, config=SlamConfig(loop_group_size=group),
+                          sensor_camera=true_cam)
+        errors[group] = ate(gt, slam.trajectory(), "sim3").stats.rmse
+        if group == 2:
+            assert sum(lc.accepted for lc in slam.loop_closures) >= 2
+        else:
+            assert len(slam.loop_closures) > 10 and not any(lc.accepted for lc in slam.loop_closures)
+    assert errors[2] < 0.1 * errors[10**6], errors
+
+
 def test_binary_descriptors_track(world):
     sensor = dataclasses.replace(SENSOR, binary=True)
     slam, gt, results = run(world, "fb", "mono", sensor=sensor)
