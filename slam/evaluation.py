@@ -115,3 +115,17 @@ def rpe(gt: Trajectory, est: Trajectory, delta: int = 1, max_dt: float = 0.02, s
 
 def path_length(traj: Trajectory) -> float:
     return float(np.linalg.norm(np.diff(traj.positions, axis=0), axis=1).sum())
+
+
+def relative_pose_error(gt: Trajectory, t_a: float, t_b: float, S_a_b: np.ndarray,
+                        max_dt: float = 0.02) -> tuple[float, float] | None:
+    """How far a measured relative pose S_a_b (4×4, rigid or [s·R t]) between the poses at t_a and t_b is from the
+    ground truth's: rotation in degrees and translation (in a's frame, S_a_b's units); None without ground truth
+    within max_dt of both."""
+    nearest = [int(np.argmin(np.abs(gt.t - t))) for t in (t_a, t_b)]
+    if any(abs(gt.t[i] - t) > max_dt for i, t in zip(nearest, (t_a, t_b))):
+        return None
+    T_a_b = np.linalg.inv(gt.poses[nearest[0]]) @ gt.poses[nearest[1]]
+    R = S_a_b[:3, :3] / np.cbrt(np.linalg.det(S_a_b[:3, :3]))
+    cos = (np.trace(T_a_b[:3, :3].T @ R) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))), float(np.linalg.norm(S_a_b[:3, 3] - T_a_b[:3, 3]))

@@ -21,7 +21,7 @@ from datasets.bag_reader import open_recording
 from datasets.errors import InputError
 from datasets.trajectory import Trajectory, read_tum, write_tum
 from slam.frontends import FRONTENDS, camera_for, frame_image
-from slam.run_report import Accuracy, RunReport
+from slam.run_report import Accuracy, LoopRecord, RunReport
 
 FEATURES = ("orb", "superpoint", "xfeat")
 ORACLE_FRONTEND = "clean-oracle"  # `slam bench` only: the simulator's clean target in place of the preprocessing
@@ -90,6 +90,20 @@ def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
     return Accuracy(alignment=alignment, ate_rmse=s.rmse, ate_mean=s.mean, ate_std=s.std,
                     rpe_rmse=rel.rmse, scale=result.alignment.scale, n_poses=s.n, path_length=path_length(result.gt),
                     estimated_path_length=path_length(result.aligned))
+
+
+def loop_records(slam, gt: Trajectory | None, mode: str) -> list[LoopRecord]:
+    """Every verified loop of a run, checked against the ground truth where there is one."""
+    from slam.evaluation import relative_pose_error
+
+    records = []
+    for lc in slam.loop_closures:
+        t_q, t_m = slam.map.keyframes[lc.query_kf].t, slam.map.keyframes[lc.match_kf].t
+        error = relative_pose_error(gt, t_m, t_q, lc.T_match_query) if gt is not None else None
+        records.append(LoopRecord(t_q, t_m, lc.n_inliers, lc.accepted, lc.external,
+                                  rotation_error_deg=error[0] if error else None,
+                                  translation_error_m=error[1] if error and mode == "rgbd" else None))
+    return records
 
 
 def _vocabulary(options: RunOptions):
@@ -224,7 +238,8 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
             interrupted=interrupted, latency_ms=stage_stats(latency),
-            accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None)
+            accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None,
+            loops=loop_records(slam, gt, options.mode))
         report.write(out)
         if logger is not None:
             logger.log_map(n, est.t[-1] if len(est) else 0.0, slam.map_points())

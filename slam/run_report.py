@@ -34,6 +34,20 @@ class Accuracy:
 
 
 @dataclass
+class LoopRecord:
+    """One verified loop: the two keyframes' timestamps, its inliers, whether the pose graph kept it and, with ground
+    truth, how far its relative pose is from the true one (translation only in RGB-D: monocular units are not metres)."""
+
+    query_t: float
+    match_t: float
+    n_inliers: int
+    accepted: bool
+    external: bool = False
+    rotation_error_deg: float | None = None
+    translation_error_m: float | None = None
+
+
+@dataclass
 class RunReport:
     bag: str
     frontend: str
@@ -55,6 +69,7 @@ class RunReport:
     image_scale: float = 1.0  # images resized by this before preprocessing (--resize or the frontend's default)
     latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
     accuracy: Accuracy | None = None
+    loops: list[LoopRecord] = field(default_factory=list)
 
     @property
     def dni(self) -> bool:
@@ -111,6 +126,12 @@ class RunReport:
             lines += [f"| ATE RMSE / mean / std ({a.alignment}) | {a.ate_rmse:.4f} / {a.ate_mean:.4f} / {a.ate_std:.4f} m |",
                       f"| RPE RMSE (frame to frame) | {a.rpe_rmse:.4f} m |",
                       f"| path length | {a.path_length:.2f} m ({a.n_poses} poses) |"]
+        if self.loops:
+            lines += ["", "| loop: query t | match t | inliers | kept | rotation error (deg) | translation error (m) |",
+                      "| --- | --- | --- | --- | --- | --- |"]
+            lines += [f"| {lc.query_t:.3f} | {lc.match_t:.3f} | {lc.n_inliers} | {'yes' if lc.accepted else 'no'} | "
+                      f"{_optional(lc.rotation_error_deg, 2)} | {_optional(lc.translation_error_m, 3)} |"
+                      for lc in self.loops]
         lines += ["", "| stage | mean ms | median ms | p95 ms |", "| --- | --- | --- | --- |"]
         lines += [f"| {k} | {v['mean']:.1f} | {v['median']:.1f} | {v['p95']:.1f} |" for k, v in self.latency_ms.items()]
         return "\n".join(lines) + "\n"
@@ -118,3 +139,7 @@ class RunReport:
     def write(self, out_dir: Path) -> None:
         atomic_write_text(out_dir / "report.json", self.to_json())
         atomic_write_text(out_dir / "report.md", self.to_markdown())
+
+
+def _optional(value: float | None, digits: int) -> str:
+    return "" if value is None else f"{value:.{digits}f}"

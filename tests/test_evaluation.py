@@ -4,7 +4,7 @@ import pytest
 
 from datasets.sim.trajectories import make_trajectory
 from datasets.trajectory import Trajectory, quaternion_to_rotation, read_tum, write_tum
-from slam.evaluation import ate, associate, rpe, umeyama
+from slam.evaluation import ate, associate, relative_pose_error, rpe, umeyama
 
 evo_sync = pytest.importorskip("evo.core.sync", reason="evo is a test dependency: pip install -e '.[test]'")
 from evo.core import metrics  # noqa: E402
@@ -74,3 +74,20 @@ def test_association_is_one_to_one_and_respects_tolerance():
     est = Trajectory(np.array([0.001, 0.002, 0.31, 0.55]), np.tile(np.eye(4), (4, 1, 1)))
     i_gt, i_est = associate(gt, est, max_dt=0.02)
     assert i_gt.tolist() == [0, 3] and i_est.tolist() == [0, 2]
+
+
+def test_relative_pose_error_measures_a_loop_against_the_truth():
+    gt = make_trajectory("sq1", np.zeros(2), 1.3, np.array([3, 0, 0.5]), seed=4)
+    a, b = 10, 200
+    true = np.linalg.inv(gt.poses[a]) @ gt.poses[b]
+    assert relative_pose_error(gt, gt.t[a], gt.t[b], true) == pytest.approx((0.0, 0.0), abs=1e-4)
+    yaw = np.radians(5.0)
+    off = np.eye(4)
+    off[:3, :3] = [[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]]
+    off[:3, 3] = [0.03, 0.0, -0.04]
+    measured = true @ off
+    measured[:3, :3] *= 2.0  # a Sim(3): the scale does not count as rotation error
+    rot, trans = relative_pose_error(gt, gt.t[a] + 0.005, gt.t[b], measured)
+    assert rot == pytest.approx(5.0, abs=1e-4)
+    assert trans == pytest.approx(np.linalg.norm(measured[:3, 3] - true[:3, 3]))
+    assert relative_pose_error(gt, gt.t[-1] + 1.0, gt.t[b], true) is None  # no ground truth then

@@ -13,6 +13,7 @@ from frontend.features import Features
 from slam.config import SlamConfig
 from slam.evaluation import ate, path_length
 from slam.geometry import se3_exp
+from slam.pipeline import loop_records
 from slam.results import TrackingState
 from slam.synthetic import SensorModel, make_room, sequence
 from slam.system import TRACKER_STAGES, Slam
@@ -189,6 +190,9 @@ def test_loop_closure_removes_drift_on_sq2(drifting_sq2):
     accepted = [lc for lc in slam.loop_closures if lc.accepted]
     assert accepted and all(lc.query_kf - lc.match_kf >= SlamConfig().loop_min_keyframe_gap for lc in accepted)
     assert any(r.loop_closed for r in results) and slam_open.loop_closures == []
+    records = loop_records(slam, gt, "mono")  # what the run report lists
+    assert [r.accepted for r in records] == [lc.accepted for lc in slam.loop_closures]
+    assert all(r.rotation_error_deg < 2.0 and r.translation_error_m is None for r in records if r.accepted)
 
 
 @pytest.mark.slow
@@ -208,6 +212,8 @@ def test_false_loops_are_rejected(drifting_sq2):
         injected += 1
     after = ate(gt, slam.trajectory(), "sim3").stats.rmse
     assert after < 1.05 * before + 0.002
+    wrong = [r for r in loop_records(slam, gt, "mono") if r.external]
+    assert len(wrong) == 5 and all(r.rotation_error_deg > 5.0 for r in wrong)
     loops = slam.loop_closures
     assert sum(lc.external and not lc.accepted for lc in loops) == 5
     assert all(lc.accepted for lc in loops if not lc.external) == all(
