@@ -253,9 +253,11 @@ class Slam:
 
     def _initialise_mono(self, index: int, t: float, features: Features,
                          anchor: _LossAnchor | None = None) -> TrackingResult:
-        """Two-view initialisation against a reference frame kept until too few matches are left. The first map has
-        view 0 at the origin and median depth `init_median_depth`; a map restarted after a loss is placed by the
-        loss anchor's motion model, with the median depth the old map had there."""
+        """Two-view initialisation against a reference frame kept until too few matches are left or agree on a
+        motion (on dark denoised frames the wide search keeps finding chance matches long after the overlap is gone:
+        a stale reference kept CLEAR-IR SQ2 ELL from initialising in 179 frames). The first map has view 0 at the
+        origin and median depth `init_median_depth`; a map restarted after a loss is placed by the loss anchor's
+        motion model, with the median depth the old map had there."""
         c = self.config
         if len(features) < c.init_min_features:
             self._init_ref = None
@@ -281,10 +283,12 @@ class Slam:
             return self._not_initialised(t, len(pairs), {})
         x_ref = ref.features.keypoints[pairs[:, 1]]
         x_cur = features.keypoints[pairs[:, 0]]
-        recon, reason = reconstruct(self.K, x_ref, x_cur, TwoViewOptions(
+        recon, refusal = reconstruct(self.K, x_ref, x_cur, TwoViewOptions(
             c.pixel_sigma, c.init_homography_ratio, c.init_min_parallax_deg, c.init_min_points))
         if recon is None:
-            self.init_failure = reason
+            self.init_failure = refusal.reason
+            if refusal.too_few_inliers:  # the matches within the search radius are mostly chance ones by now
+                self._init_ref = _InitReference(index, t, features)
             return self._not_initialised(t, len(pairs), {})
         structure = self._two_view_structure(ref, index, t, features, pairs[recon.match_index], recon)
         if structure is None:

@@ -33,6 +33,15 @@ class TwoViewReconstruction:
 
 
 @dataclass(frozen=True)
+class TwoViewRefusal:
+    """Why two views gave no reconstruction. `too_few_inliers`: no model fits enough of the matches, so the views
+    share too little of the scene; a later view shares even less with the same reference."""
+
+    reason: str
+    too_few_inliers: bool = False
+
+
+@dataclass(frozen=True)
 class TwoViewOptions:
     sigma: float = 1.0
     homography_ratio: float = 0.45
@@ -108,17 +117,18 @@ def _check_motion(K: np.ndarray, R: np.ndarray, t: np.ndarray, x0: np.ndarray, x
 
 
 def reconstruct(K: np.ndarray, x0: np.ndarray, x1: np.ndarray,
-                options: TwoViewOptions = TwoViewOptions()) -> tuple[TwoViewReconstruction | None, str]:
-    """Relative pose and points from matched pixels, or None with the reason it was refused."""
+                options: TwoViewOptions = TwoViewOptions()
+                ) -> tuple[TwoViewReconstruction, None] | tuple[None, TwoViewRefusal]:
+    """Relative pose and points from matched pixels, or None and why it was refused."""
     if len(x0) < 8:
-        return None, f"only {len(x0)} matches"
+        return None, TwoViewRefusal(f"only {len(x0)} matches", too_few_inliers=True)
     x0, x1 = x0.astype(np.float64), x1.astype(np.float64)
     s = options.sigma
     # USAC with local optimisation: plain RANSAC's minimal-sample model is several times less accurate
     H, _ = cv2.findHomography(x0, x1, cv2.USAC_ACCURATE, np.sqrt(CHI2_H) * s, maxIters=1000, confidence=0.999)
     E, _ = cv2.findEssentialMat(x0, x1, K, cv2.USAC_ACCURATE, 0.999, np.sqrt(CHI2_F) * s)
     if E is None or H is None:
-        return None, "no model fits the matches"
+        return None, TwoViewRefusal("no model fits the matches", too_few_inliers=True)
     Kinv = np.linalg.inv(K)
     best_F = max(((Kinv.T @ E[i:i + 3] @ Kinv) for i in range(0, len(E), 3)),
                  key=lambda F: score_fundamental(F, x0, x1, s)[0])
@@ -137,14 +147,15 @@ def reconstruct(K: np.ndarray, x0: np.ndarray, x1: np.ndarray,
         motions = [(R1, t), (R1, -t), (R2, t), (R2, -t)]
     idx = np.flatnonzero(inliers)
     if len(idx) < options.min_points:
-        return None, f"{model}: only {len(idx)} inliers"
+        return None, TwoViewRefusal(f"{model}: only {len(idx)} inliers", too_few_inliers=True)
     # parallax seen in the pixels before any decomposition: with less, a sideways motion with a compensating rotation
     # fits an essential matrix about as well as the true forward one and shows parallax the views do not have (a
     # plane's homography keeps the translation in its perspective part, so it is not held to this)
     shift = float(np.percentile(rotation_compensated_displacement(K, x0[idx], x1[idx]), 75))
     min_shift = K[0, 0] * np.radians(options.min_parallax_deg)
     if model == "essential" and shift < min_shift:
-        return None, f"parallax: a quarter of the matches move {shift:.1f} px beyond a rotation, need {min_shift:.1f}"
+        return None, TwoViewRefusal(f"parallax: a quarter of the matches move {shift:.1f} px beyond a rotation, "
+                                    f"need {min_shift:.1f}")
     trials = [_check_motion(K, R, t, x0[idx], x1[idx], s) for R, t in motions]
     n_good = np.array([consistent.sum() for consistent, _, _, _ in trials])
     n_mappable = np.array([mappable.sum() for _, mappable, _, _ in trials])
@@ -158,18 +169,20 @@ def reconstruct(K: np.ndarray, x0: np.ndarray, x1: np.ndarray,
     rival[best] = False
     if rival.any():
         other = int(np.flatnonzero(rival)[0])
-        return None, f"{model}: ambiguous decomposition ({n_good[best]} vs {n_good[other]} good points)"
+        return None, TwoViewRefusal(f"{model}: ambiguous decomposition ({n_good[best]} vs {n_good[other]} good "
+                                    "points)")
     if n_good[best] < max(options.min_points, options.good_fraction * len(idx)):
-        return None, f"{model}: {n_good[best]} of {len(idx)} inliers triangulate well"
+        return None, TwoViewRefusal(f"{model}: {n_good[best]} of {len(idx)} inliers triangulate well")
     if mappable.sum() < options.min_points:
-        return None, f"{model}: {mappable.sum()} points with parallax, need {options.min_points}"
+        return None, TwoViewRefusal(f"{model}: {mappable.sum()} points with parallax, need {options.min_points}")
     # ORB-SLAM tests the 50th largest parallax of typically hundreds of points, not the median, which forward
     # motion keeps low with the many points near the epipole while the points around them triangulate well; with
     # the few points of a small image, the parallax a quarter of them exceed plays that part
     parallax = float(np.degrees(np.arccos(np.clip(np.percentile(cosp[mappable], 25), -1, 1))))
     if parallax < options.min_parallax_deg:
-        return None, f"{model}: parallax {parallax:.2f}° below {options.min_parallax_deg}° (upper quartile)"
+        return None, TwoViewRefusal(f"{model}: parallax {parallax:.2f}° below {options.min_parallax_deg}° "
+                                    "(upper quartile)")
     R, t = motions[best]
     T_1_0 = np.eye(4)
     T_1_0[:3, :3], T_1_0[:3, 3] = R, t / np.linalg.norm(t)
-    return TwoViewReconstruction(invert(T_1_0), X[mappable], idx[mappable], model, float(ratio_h), parallax), "ok"
+    return TwoViewReconstruction(invert(T_1_0), X[mappable], idx[mappable], model, float(ratio_h), parallax), None

@@ -125,7 +125,7 @@ def test_two_view_selects_essential_for_depth_and_refuses_a_planes_twofold_ambig
     scene = rng.uniform([-3, -1.5, 2], [3, 1.5, 8], (400, 3))
     x0, x1, X = two_view(scene, T, rng)
     rec, reason = reconstruct(K, x0, x1)
-    assert rec is not None, reason
+    assert rec is not None, reason.reason
     assert rec.model == "essential" and rec.ratio_h < 0.45
     assert np.degrees(rotation_angle(rec.T_0_1[:3, :3].T @ T[:3, :3])) < 0.5
     t_dir = T[:3, 3] / np.linalg.norm(T[:3, 3])
@@ -144,7 +144,7 @@ def test_two_view_selects_essential_for_depth_and_refuses_a_planes_twofold_ambig
     for plane, motion in ((wall, T), (floor, forward)):
         x0, x1, _ = two_view(plane, motion, rng)
         rec, reason = reconstruct(K, x0, x1)
-        assert rec is None and reason.startswith("homography: ambiguous"), reason
+        assert rec is None and reason.reason.startswith("homography: ambiguous"), reason
 
 
 def forward_pair(rng, forward_m, cam):
@@ -178,7 +178,7 @@ def test_two_view_forward_motion_initialises_right_or_waits():
     assert accepted >= 16 and right >= 0.7 * accepted
     for seed in range(20):
         rec, reason = reconstruct(cam.K, *forward_pair(np.random.default_rng(seed), 0.04, cam)[:2])
-        assert rec is None and ("parallax" in reason or "ambiguous" in reason), reason
+        assert rec is None and ("parallax" in reason.reason or "ambiguous" in reason.reason), reason
 
 
 def test_two_view_refuses_pure_rotation():
@@ -186,7 +186,7 @@ def test_two_view_refuses_pure_rotation():
     T = se3_exp(np.array([0.0, 0.15, 0.0, 0.0, 0.0, 0.0]))
     x0, x1, _ = two_view(rng.uniform([-3, -1.5, 2], [3, 1.5, 8], (400, 3)), T, rng)
     rec, reason = reconstruct(K, x0, x1)
-    assert rec is None and ("parallax" in reason or "triangulate" in reason or "ambiguous" in reason)
+    assert rec is None and any(word in reason.reason for word in ("parallax", "triangulate", "ambiguous"))
 
 
 # ---- pose refinement --------------------------------------------------------------------------------------------

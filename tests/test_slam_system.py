@@ -298,6 +298,22 @@ def test_monocular_initialisation_ignores_pairs_fixed_in_the_image(world):
     assert slam.stats.n_tracked > 0.9 * len(results)
 
 
+def test_monocular_initialisation_gives_up_a_reference_no_motion_fits(world):
+    """Frame 0 holds the right descriptors at scrambled positions (up to 60 px off): later frames match it plenty
+    but no motion fits; kept as the reference, it would stop initialisation for as long as they see those points."""
+    rng = np.random.default_rng(5)
+
+    def scrambled_first(i, f):
+        if i:
+            return f
+        moved = np.clip(f.keypoints + rng.uniform(-60, 60, f.keypoints.shape), 0, [CAM.width - 1, CAM.height - 1])
+        return Features(moved.astype(np.float32), f.scores, f.descriptors, f.binary, f.image_size)
+
+    slam, gt, results = run(world, "sq1", "mono", features_hook=scrambled_first)
+    assert first_ok(results) < 8
+    assert ate(gt, slam.trajectory(), "sim3").stats.rmse < 0.01 * path_length(gt)
+
+
 @pytest.mark.slow
 def test_loops_are_not_found_in_the_projector_pattern(world, vocabulary):
     """Image-fixed keypoints match at the same pixel in every keyframe, so place recognition proposes loops
