@@ -73,7 +73,7 @@ def test_headline_says_when_the_estimate_held_still():
 
 def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tabulate():
     from slam.bench_table import RunRecord, make_cell
-    from slam.run_report import RunReport
+    from slam.run_report import LoopRecord, RunReport
 
     report = RunReport(bag="s.bag", frontend="clear-ir", features="orb", mode="mono", frames=90, tracked=70,
                        keyframes=6, map_points=300, initialised_at_frame=4, lost=12, relocalisations=3,
@@ -84,7 +84,13 @@ def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tab
     assert keys.index("reinitialisations") == keys.index("relocalisations") + 1
     assert "| lost / relocalised / re-initialised | 12 / 3 / 2 |" in report.to_markdown()
 
-    older = {k: v for k, v in written.items() if k != "reinitialisations"}  # a report.json from before the field
+    report.loops = [LoopRecord(12.5, 0.25, 88, True, rotation_error_deg=0.734), LoopRecord(13.0, 4.0, 31, False)]
+    assert "| 12.500 | 0.250 | 88 | yes | 0.73 |  |" in report.to_markdown()
+    assert json.loads(report.to_json())["loops"][1] == {
+        "query_t": 13.0, "match_t": 4.0, "n_inliers": 31, "accepted": False, "external": False,
+        "rotation_error_deg": None, "translation_error_m": None}
+
+    older = {k: v for k, v in written.items() if k not in ("reinitialisations", "loops")}  # from before the fields
     cell = make_cell([RunRecord("test-office", "sq1", "ell", 0, "clear-ir", "main", "mono", "done", report=older)])
     assert cell.runs == 1 and cell.tracked_share == pytest.approx(70 / 90)
 
