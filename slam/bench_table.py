@@ -190,10 +190,12 @@ def targets(cells: list[Cell], ablation_frontends: list[str]) -> list[Target]:
                            == (c.scene, c.seq, c.light, c.frontend, c.mode)), None)
                 if on is not None and on.status == "ok" and c.status == "ok":
                     pairs.append((on, c))
-        out.append(Target(f"loop closure lowers SQ2's RMSE against --no-loop ({frontend})",
-                          _verdict([on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs]),
+        # a pair without an accepted loop differs only by chance (RANSAC draws): it is shown, not scored
+        scored = [on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs if on.loops_accepted]
+        out.append(Target(f"loop closure lowers SQ2's RMSE against --no-loop ({frontend})", _verdict(scored),
                           "; ".join(f"{on.scene} {on.light.upper()}: {on.ate_rmse_mean:.3f} vs "
                                     f"{off.ate_rmse_mean:.3f} m, {on.loops_accepted} loops accepted"
+                                    + ("" if on.loops_accepted else " (not scored)")
                                     for on, off in pairs) or "no scored pair"))
     rgbd = [c for c in ran if c.frontend == "clear-ir" and c.seq == "sq1" and c.light == "ell" and c.mode == "rgbd"]
     out.append(Target("RGB-D RMSE <= 1% of path length on SQ1 ELL with CLEAR-IR",

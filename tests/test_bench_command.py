@@ -70,6 +70,9 @@ def test_targets_compare_loop_closure_against_no_loop():
     assert loop.verdict == "met" and "0.100 vs 0.300" in loop.detail
     worse = make_cell([record(0, report(rmse=0.05), seq="sq2", variant="no-loop")])
     assert next(t for t in targets([on, worse], ["clear-ir"]) if "loop closure" in t.claim).verdict == "not met"
+    no_loop_closed = make_cell([record(0, report(rmse=0.1, loops=0), seq="sq2")])
+    chance = next(t for t in targets([no_loop_closed, off], ["clear-ir"]) if "loop closure" in t.claim)
+    assert chance.verdict == "not measured" and "(not scored)" in chance.detail
     text = markdown([on, off], [], ["sq2"], ["ell"], ["clear-ir"], [])
     assert "| test-office | SQ2 ELL | clear-ir | mono, --no-loop (1 seed) | 0.300 (80%) |" in text
 
