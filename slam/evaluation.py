@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from datasets.trajectory import Trajectory
+from slam.geometry import rotation_angle
 
 
 @dataclass
@@ -127,5 +128,5 @@ def relative_pose_error(gt: Trajectory, t_a: float, t_b: float, S_a_b: np.ndarra
         return None
     T_a_b = np.linalg.inv(gt.poses[nearest[0]]) @ gt.poses[nearest[1]]
     R = S_a_b[:3, :3] / np.cbrt(np.linalg.det(S_a_b[:3, :3]))
-    cos = (np.trace(T_a_b[:3, :3].T @ R) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))), float(np.linalg.norm(S_a_b[:3, 3] - T_a_b[:3, 3]))
+    return (float(np.degrees(rotation_angle(T_a_b[:3, :3].T @ R))),
+            float(np.linalg.norm(S_a_b[:3, 3] - T_a_b[:3, 3])))

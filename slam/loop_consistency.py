@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slam.geometry import invert_similarity, split_similarity
+from slam.geometry import invert_similarity, rotation_angle, split_similarity
 
 # χ² 0.99 quantiles for the cycle error's dimension: SE(3) 6, Sim(3) 7
 CHI2_99 = {6: 16.812, 7: 18.475}
@@ -41,10 +41,6 @@ class LoopMeasurement:
     S_match_query: np.ndarray
 
 
-def _rotation_angle(R: np.ndarray) -> float:
-    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
-
-
 def cycle_distance(a: LoopMeasurement, b: LoopMeasurement, S_world_kf: np.ndarray, similarity_mode: bool,
                    length_unit: float, options: ConsistencyOptions = ConsistencyOptions()) -> float:
     """Squared Mahalanobis size of the cycle a → b round the two places (χ² with 6 or 7 degrees of freedom)."""
@@ -56,7 +52,7 @@ def cycle_distance(a: LoopMeasurement, b: LoopMeasurement, S_world_kf: np.ndarra
     chain = abs(a.query_kf - b.query_kf) + abs(a.match_kf - b.match_kf)
     var_r = chain * o.odometry_rotation_sigma**2 + 2 * o.loop_rotation_sigma**2
     var_t = chain * o.odometry_translation_sigma**2 + 2 * o.loop_translation_sigma**2
-    d2 = _rotation_angle(R) ** 2 / var_r + float(t @ t) / length_unit**2 / var_t
+    d2 = float(rotation_angle(R)) ** 2 / var_r + float(t @ t) / length_unit**2 / var_t
     if similarity_mode:
         d2 += np.log(s) ** 2 / (chain * o.odometry_scale_sigma**2 + 2 * o.loop_scale_sigma**2)
     return float(d2)
@@ -82,13 +78,13 @@ def maximum_clique(adjacency: np.ndarray, containing: int) -> list[int]:
 
     def expand(clique: list[int], candidates: set[int], excluded: set[int]) -> None:
         nonlocal best
-        if not candidates and not excluded:
-            if len(clique) > len(best):
+        if not candidates:  # maximal only if nothing excluded could still join
+            if not excluded and len(clique) > len(best):
                 best = clique
             return
         if len(clique) + len(candidates) <= len(best):
             return
-        pivot = max(candidates | excluded, key=lambda u: int(adjacency[u, list(candidates)].sum()) if candidates else 0)
+        pivot = max(candidates | excluded, key=lambda u: int(adjacency[u, list(candidates)].sum()))
         for v in list(candidates - set(np.flatnonzero(adjacency[pivot]).tolist())):
             neighbours = set(np.flatnonzero(adjacency[v]).tolist())
             expand(clique + [v], candidates & neighbours, excluded & neighbours)
