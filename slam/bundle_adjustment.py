@@ -77,6 +77,10 @@ def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarra
     """Optimise the poses of `window` keyframes and the points observed in `rows` (observation-table rows whose
     keyframes are in window ∪ fixed); write the result back into the map and return the rows that stay outliers."""
     window, fixed = np.asarray(window, np.int64), np.asarray(fixed, np.int64)
+    # a pose measured by depth odometry stays: on dark denoised frames the features' reprojection errors pulled
+    # ICP-accurate poses off (CLEAR-IR RGB-D SQ1 ELL 0.10 m with them held, 0.51 m with them free)
+    held = np.array([k for k in window if map_.keyframes[k].pose_from_depth], np.int64)
+    window, fixed = np.setdiff1d(window, held), np.union1d(fixed, held)
     uv, depth = _gather(map_, rows)
     if options.stereo_baseline is None:
         depth[:] = 0

@@ -45,6 +45,8 @@ class SlamConfig:
     max_depth: float = 8.0
     init_min_depth_points: int = 100
     stereo_baseline: float = 0.095  # m, virtual stereo baseline of the depth factors (the D455's)
+    depth_odometry: bool = True  # pose by point-to-plane ICP against the frame before (slam/depth_odometry.py)
+    depth_feature_agreement: float = 0.8  # the ICP pose stands if it keeps this share of the features' inliers
 
     # local mapping
     triangulation_neighbours: int = 6

@@ -53,21 +53,33 @@ def skew(v: np.ndarray) -> np.ndarray:
     return S[0] if single else S
 
 
+def _left_jacobian(omega: np.ndarray) -> np.ndarray:
+    """V(ω), the translation part of the SE(3) exponential: t = V·v."""
+    theta = float(np.linalg.norm(omega))
+    W = skew(omega)
+    if theta < 1e-10:
+        return np.eye(3) + 0.5 * W
+    return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (1 - np.sin(theta) / theta) / theta**2 * W @ W
+
+
 def se3_exp(xi: np.ndarray) -> np.ndarray:
     """Exponential map of a twist (ω, v) ∈ R⁶ to a 4×4 rigid transform."""
     omega, v = xi[:3], xi[3:]
     theta = float(np.linalg.norm(omega))
     W = skew(omega)
     if theta < 1e-10:
-        R, V = np.eye(3) + W, np.eye(3) + 0.5 * W
+        R = np.eye(3) + W
     else:
-        a, b = np.sin(theta) / theta, (1 - np.cos(theta)) / theta**2
-        c = (1 - a) / theta**2
-        R = np.eye(3) + a * W + b * W @ W
-        V = np.eye(3) + b * W + c * W @ W
+        R = np.eye(3) + np.sin(theta) / theta * W + (1 - np.cos(theta)) / theta**2 * W @ W
     T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, V @ v
+    T[:3, :3], T[:3, 3] = R, _left_jacobian(omega) @ v
     return T
+
+
+def se3_log(T: np.ndarray) -> np.ndarray:
+    """Twist (ω, v) of a 4×4 rigid transform: the inverse of se3_exp."""
+    omega = cv2.Rodrigues(np.ascontiguousarray(T[:3, :3], np.float64))[0].ravel()
+    return np.concatenate([omega, np.linalg.solve(_left_jacobian(omega), T[:3, 3])])
 
 
 def rotation_angle(R: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ class Keyframe:
     point_ids: np.ndarray
     depth: np.ndarray | None = None
     local_scale: float = 1.0
+    pose_from_depth: bool = False  # tracked by depth odometry: bundle adjustment holds the pose
 
     @property
     def centre(self) -> np.ndarray:
@@ -79,9 +80,9 @@ class Map:
 
     # ---- building --------------------------------------------------------------------------------------------
     def add_keyframe(self, frame_index: int, t: float, T_world_cam: np.ndarray, features: Features,
-                     depth: np.ndarray | None = None) -> Keyframe:
+                     depth: np.ndarray | None = None, pose_from_depth: bool = False) -> Keyframe:
         kf = Keyframe(len(self.keyframes), frame_index, t, T_world_cam.copy(), features,
-                      np.full(len(features), -1, np.int64), depth)
+                      np.full(len(features), -1, np.int64), depth, pose_from_depth=pose_from_depth)
         self.keyframes.append(kf)
         return kf
 

@@ -38,6 +38,7 @@ class RunOptions:
     gt: Path | None = None  # ground-truth TUM file (None: ground truth in the bag, if any)
     rrd: Path | None = None  # rerun recording to write
     loop_closure: bool = True
+    depth_odometry: bool = True  # rgbd: ICP on the depth poses the frame when it can (slam/depth_odometry.py)
     max_frames: int | None = None
     resize: float | None = None  # image scale; None: the frontend's own (FrontendChoice.scale)
     weights: Path | None = None  # denoiser weights (None: the shipped file)
@@ -164,7 +165,8 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         total = rec.topics[rec.streams["ir"].topic].count
         if options.max_frames:
             total = min(total, options.max_frames)
-        config = SlamConfig(loop_closure=vocabulary is not None, depth_scale=rec.rig.depth_scale)
+        config = SlamConfig(loop_closure=vocabulary is not None, depth_scale=rec.rig.depth_scale,
+                            depth_odometry=options.depth_odometry)
         slam = Slam(camera, mode=options.mode, config=config, vocabulary=vocabulary)
         logger = None
         if options.rrd:
@@ -237,7 +239,8 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
             reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
-            interrupted=interrupted, latency_ms=stage_stats(latency),
+            interrupted=interrupted, latency_ms=stage_stats(latency), depth_posed=stats.n_depth_posed,
+            depth_odometry="on" if options.depth_odometry else "off (--no-depth-odometry)",
             accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None,
             loops=loop_records(slam, gt, options.mode))
         report.write(out)

@@ -10,6 +10,8 @@ import numpy as np
 
 from slam.geometry import invert, se3_exp
 
+CHI2_2D = 5.991  # 95 % χ², 2 dof
+
 
 def pnp_ransac(K: np.ndarray, X_world: np.ndarray, uv: np.ndarray, reprojection_px: float, iterations: int,
                confidence: float = 0.99) -> tuple[np.ndarray | None, np.ndarray]:
@@ -78,7 +80,7 @@ def _gauss_newton(K: np.ndarray, T_cam_world: np.ndarray, X: np.ndarray, uv: np.
 
 
 def refine_pose(K: np.ndarray, T_world_cam: np.ndarray, X_world: np.ndarray, uv: np.ndarray, sigma: float = 1.0,
-                chi2_threshold: float = 5.991, rounds: int = 4, iterations: int = 10) -> tuple[np.ndarray, np.ndarray]:
+                chi2_threshold: float = CHI2_2D, rounds: int = 4, iterations: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """Motion-only BA: the refined T_world_cam and the inlier mask (χ² below threshold, in front of the camera)."""
     T_cam_world = invert(T_world_cam)
     inliers = np.ones(len(uv), bool)

@@ -65,3 +65,4 @@ class SlamStats:
     n_loops_rejected: int
     initialised_at: float | None
     latency: dict[str, StageLatency]
+    n_depth_posed: int = 0  # tracked frames whose pose came from depth odometry (RGB-D)

@@ -27,6 +27,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/BAGNAME_FRONTEND)")
     p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording here")
     p.add_argument("--no-loop", action="store_true", help="disable loop closure")
+    p.add_argument("--no-depth-odometry", action="store_true",
+                   help="rgbd: pose every frame from the features alone, not by ICP on the depth first")
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
     p.add_argument("--resize", type=float, default=None, metavar="S",
                    help="scale images by S before everything (default: the frontend's own, "
@@ -41,7 +43,8 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 def options_from(args: argparse.Namespace) -> RunOptions:
     return RunOptions(frontend=args.frontend, features=args.features, mode=args.mode, gt=args.gt, rrd=args.rrd,
-                      loop_closure=not args.no_loop, max_frames=args.max_frames, resize=args.resize,
+                      loop_closure=not args.no_loop,
+                      depth_odometry=not args.no_depth_odometry, max_frames=args.max_frames, resize=args.resize,
                       weights=args.weights, feature_weights=args.feature_weights, vocabulary=args.vocabulary,
                       top_k=args.top_k, threads=args.threads, ir_topic=args.ir_topic, depth_topic=args.depth_topic,
                       color_topic=args.color_topic)

@@ -67,6 +67,8 @@ class RunReport:
     reinitialisations: int = 0  # mapping restarted after a loss that relocalisation could not mend
     init_failure: str = ""  # DNI: why the last initialisation attempt failed (too few keypoints, matches, parallax)
     image_scale: float = 1.0  # images resized by this before preprocessing (--resize or the frontend's default)
+    depth_odometry: str = "off"  # rgbd: "on", or "off (--no-depth-odometry)"
+    depth_posed: int = 0  # tracked frames whose pose came from depth odometry
     latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
     accuracy: Accuracy | None = None
     loops: list[LoopRecord] = field(default_factory=list)
@@ -121,6 +123,9 @@ class RunReport:
                  f"| lost / relocalised / re-initialised | {self.lost} / {self.relocalisations} / "
                  f"{self.reinitialisations} |",
                  f"| loop closure | {self.loop_closure}: {self.loops_accepted} accepted, {self.loops_rejected} rejected |"]
+        if self.mode == "rgbd":
+            lines.append(f"| depth odometry | {self.depth_odometry}: {self.depth_posed} of {self.tracked} tracked frames "
+                         "posed by it |")
         if self.accuracy is not None and not self.dni:
             a = self.accuracy
             lines += [f"| ATE RMSE / mean / std ({a.alignment}) | {a.ate_rmse:.4f} / {a.ate_mean:.4f} / {a.ate_std:.4f} m |",

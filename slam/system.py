@@ -3,6 +3,11 @@
 `Slam.process(t, features, depth)` runs the tracker on one frame and, when it makes a keyframe, local mapping and
 loop closure right away (single thread, bounded work). Ordinary frames are stored relative to their reference
 keyframe, so every pose follows the keyframes when bundle adjustment or a loop closure moves them.
+
+In RGB-D mode a frame is first posed by depth odometry (ICP against the frame before, from the motion model), which
+the projector keeps working in the dark; the features then only find their map points, and the pose stands if they
+keep enough of the last frame's inliers. Otherwise the feature tracker runs as in monocular mode and ICP is retried
+from its pose; the ICP pose is kept where the features agree with it.
 """
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ from frontend.features import Features
 from slam.bundle_adjustment import BundleOptions, bundle_adjust
 from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
+from slam.depth_odometry import DepthPyramid, align, depth_pyramid
 from slam.geometry import backproject, invert, transform
 from slam.local_mapping import LocalMapper
 from slam.loop_closing import LoopCloser
@@ -30,7 +36,8 @@ from slam.two_view import TwoViewOptions, TwoViewReconstruction, reconstruct
 from slam.vocabulary import Vocabulary
 
 MODES = ("mono", "rgbd")
-TRACKER_STAGES = ("image_fixed", "local_map", "match", "pnp", "refine", "search_local_map", "keyframe_decision")
+TRACKER_STAGES = ("depth_pyramid", "depth_odometry", "image_fixed", "local_map", "match", "pnp", "refine",
+                  "search_local_map", "keyframe_decision")
 
 
 @dataclass
@@ -92,9 +99,12 @@ class Slam:
         self._n_lost = 0
         self._n_relocalisations = 0
         self._n_reinitialisations = 0
+        self._n_depth_posed = 0
         self._last_index = -1
         self._previous_features: Features | None = None  # of the frame before, for image-fixed keypoints
         self._anchor: _LossAnchor | None = None
+        self._depth_pyramid: DepthPyramid | None = None  # of the frame before (RGB-D)
+        self._pyramid: DepthPyramid | None = None  # of this frame
         self._initialised_at: float | None = None
         self._database: KeyframeDatabase | None = None
         self._loops: LoopCloser | None = None
@@ -107,17 +117,24 @@ class Slam:
             self._create_map(features)
         index = self._frame_index
         self._frame_index += 1
-        kp_depth = None
+        kp_depth, pyramid_ms = None, None
         if self.mode == "rgbd" and depth is not None:
             c = self.config
             kp_depth = depth_at_keypoints(depth, features.keypoints, c.depth_scale, c.min_depth, c.max_depth)
+            if c.depth_odometry:
+                t0 = time.perf_counter()
+                self._pyramid = depth_pyramid(depth.astype(np.float32) * np.float32(c.depth_scale), self.K)
+                pyramid_ms = (time.perf_counter() - t0) * 1e3
         if self.state is TrackingState.NOT_INITIALISED:
             result = self._initialise(index, t, features, kp_depth)
         elif self.state is TrackingState.OK:
             result = self._track(index, t, features, kp_depth)
+            if pyramid_ms is not None:
+                result.latency_ms["depth_pyramid"] = pyramid_ms
         else:
             result = self._relocalise(index, t, features, kp_depth)
         self._previous_features = features
+        self._depth_pyramid, self._pyramid = self._pyramid, None
         if result.state is TrackingState.LOST:
             self._n_lost += 1
         for stage, ms in result.latency_ms.items():
@@ -191,7 +208,7 @@ class Slam:
             n_keyframes=len(self.map.keyframes) if self.map else 0,
             n_map_points=int(self.map.points.alive.sum()) if self.map else 0,
             n_loops_accepted=sum(lc.accepted for lc in loops), n_loops_rejected=sum(not lc.accepted for lc in loops),
-            initialised_at=self._initialised_at, latency=lat)
+            initialised_at=self._initialised_at, latency=lat, n_depth_posed=self._n_depth_posed)
 
     # ---- set-up ----------------------------------------------------------------------------------------------
     def _check_input(self, features: Features, depth: np.ndarray | None) -> None:
@@ -369,16 +386,41 @@ class Slam:
             return self._lost(index, t, features, None, {})
         moving = self._velocity is not None
         T_pred = self._last_T @ self._velocity if moving else self._last_T
+        lat: dict[str, float] = {}
         t0 = time.perf_counter()
         fixed = None if self._previous_features is None else image_fixed_keypoints(
             self._previous_features, features, self.matcher, c.fixed_pattern_px)
-        t1 = time.perf_counter()
+        lat["image_fixed"] = (time.perf_counter() - t0) * 1e3
+        T_depth = self._depth_odometry(index, T_pred, lat)
+        if T_depth is not None:  # the depth fixed the pose, if the features agree: they only need their map points
+            est = self._tracker.associate(features, T_depth, self._ref_kf, fixed)
+            lat.update(est.latency_ms)
+            if est.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
+                return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
         est = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
                                   c.search_radius_no_motion, image_fixed=fixed, previous_inliers=self._last_inliers)
-        lat = {"image_fixed": (t1 - t0) * 1e3, **est.latency_ms}
+        lat.update({k: lat.get(k, 0.0) + v for k, v in est.latency_ms.items()})
         if est.n_inliers < c.min_tracked:
             return self._lost(index, t, features, est, lat)
+        # ICP again from the features' pose (the motion model missed a turn, or put ICP in a wrong minimum); its
+        # pose is kept when it explains the features about as well as their own does
+        T_depth = self._depth_odometry(index, est.T_world_cam, lat)
+        if T_depth is not None:
+            est_depth = self._tracker.associate(features, T_depth, self._ref_kf, fixed)
+            lat.update({k: lat.get(k, 0.0) + v for k, v in est_depth.latency_ms.items()})
+            if est_depth.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * est.n_inliers):
+                est = est_depth
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
+
+    def _depth_odometry(self, index: int, T_guess: np.ndarray, lat: dict[str, float]) -> np.ndarray | None:
+        """T_world_cam by ICP against the frame before, from T_guess (directions the geometry leaves free keep the
+        guess); None without depth on both frames, after a gap in tracking, or when ICP found too little overlap."""
+        if self._pyramid is None or self._depth_pyramid is None or self._last_index != index - 1:
+            return None
+        t0 = time.perf_counter()
+        result = align(self._depth_pyramid, self._pyramid, invert(self._last_T) @ T_guess)
+        lat["depth_odometry"] = lat.get("depth_odometry", 0.0) + (time.perf_counter() - t0) * 1e3
+        return self._last_T @ result.T_ref_cur if result.ok else None
 
     def _relocalise(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None) -> TrackingResult:
         """Place recognition against the map first; failing that (and if enabled), restart mapping here, placed by
@@ -420,6 +462,7 @@ class Slam:
                 lat: dict[str, float], relocalised: bool) -> TrackingResult:
         """A frame tracked OK: update the motion model, decide on a keyframe, record the pose."""
         self._velocity = None if relocalised else invert(self._last_T) @ est.T_world_cam
+        self._n_depth_posed += est.from_depth
         self._last_T = est.T_world_cam
         self._last_inliers = est.n_inliers
         self._last_index = index
@@ -452,7 +495,7 @@ class Slam:
                          est: FrameEstimate, lat: dict[str, float]) -> bool:
         """Make the frame a keyframe, run local mapping and loop closure on it; True if a loop was closed."""
         t0 = time.perf_counter()
-        kf = self.map.add_keyframe(index, t, est.T_world_cam, features, kp_depth)
+        kf = self.map.add_keyframe(index, t, est.T_world_cam, features, kp_depth, pose_from_depth=est.from_depth)
         self.map.add_observations(kf, est.keypoints, est.point_ids)
         if kp_depth is not None:  # image-fixed keypoints that were outvoted would only give the map more of them
             new = np.flatnonzero((kf.point_ids < 0) & (kp_depth > 0)

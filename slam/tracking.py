@@ -23,7 +23,8 @@ from slam.config import SlamConfig
 from slam.local_mapping import visible_mask
 from slam.map import Keyframe, Map
 from slam.matcher import Matcher
-from slam.pose_refinement import pnp_ransac, refine_pose
+from slam.geometry import invert
+from slam.pose_refinement import CHI2_2D, pnp_ransac, refine_pose, reprojection_chi2
 
 
 @dataclass
@@ -34,6 +35,7 @@ class FrameEstimate:
     n_matches: int
     latency_ms: dict[str, float] = field(default_factory=dict)
     image_fixed: np.ndarray | None = None  # per keypoint, when the image-fixed matches were outvoted: which they were
+    from_depth: bool = False  # the pose came from depth odometry, the features only found their map points
 
     @property
     def n_inliers(self) -> int:
@@ -149,6 +151,26 @@ class Tracker:
         P.n_found[pt[inl]] += 1
         lat["search_local_map"] = (time.perf_counter() - t4) * 1e3
         return FrameEstimate(T, kp[inl], pt[inl], len(kp), lat, image_fixed=image_fixed if fixed else None)
+
+    def associate(self, features: Features, T_world_cam: np.ndarray, ref: Keyframe,
+                  image_fixed: np.ndarray | None = None) -> FrameEstimate:
+        """Map points matched to the keypoints at a pose known from elsewhere (depth odometry): one tight guided
+        search and a χ² gate, no pose estimation, so the pose stays what the depth says. Image-fixed keypoints
+        (image_fixed_keypoints) take no part, and the estimate carries them so no map point is made of them."""
+        c, P = self.config, self.map.points
+        t0 = time.perf_counter()
+        pids = self.local_map(ref)
+        t1 = time.perf_counter()
+        among = None if image_fixed is None else np.flatnonzero(~image_fixed)
+        kp, pt, visible = self._search(features, T_world_cam, pids, c.refine_radius, among=among)
+        chi2, z = reprojection_chi2(self.K, invert(T_world_cam), P.position[pt], features.keypoints[kp].astype(
+            np.float64), c.pixel_sigma)
+        inl = (chi2 < CHI2_2D) & (z > 0)
+        P.n_visible[visible] += 1
+        P.n_found[pt[inl]] += 1
+        lat = {"local_map": (t1 - t0) * 1e3, "search_local_map": (time.perf_counter() - t1) * 1e3}
+        return FrameEstimate(T_world_cam.copy(), kp[inl], pt[inl], len(kp), lat, image_fixed=image_fixed,
+                             from_depth=True)
 
     def relocalise(self, features: Features, candidates: list[Keyframe]) -> tuple[FrameEstimate, Keyframe] | None:
         """Match the frame against each candidate keyframe's points, PnP, then track that keyframe's local map."""

@@ -103,3 +103,14 @@ def test_learned_ir_frontends_run_at_half_size_unless_resize_says_otherwise(tmp_
     assert run(SAMPLE, "--frontend", "clear-ir", "--max-frames", "2", "--out", out) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["image_scale"] == 0.5 and "images x0.5" in (out / "report.md").read_text()
+
+
+def test_rgbd_reports_the_frames_depth_odometry_posed_and_the_flag_turns_it_off(tmp_path):
+    for flag, state in (([], "on"), (["--no-depth-odometry"], "off (--no-depth-odometry)")):
+        out = tmp_path / state.split()[0]
+        assert run(SAMPLE, "--frontend", "clear-ir", "--mode", "rgbd", "--max-frames", "6", "--out", out, *flag) == 0
+        report = json.loads((out / "report.json").read_text())
+        assert report["depth_odometry"] == state and report["tracked"] == 6
+        assert (report["depth_posed"] > 0) == (state == "on")  # the sample's first frames: a wall and the floor
+        assert f"| depth odometry | {state}: {report['depth_posed']} of 6 tracked frames" in (out / "report.md").read_text()
+        assert ("slam/depth_odometry" in report["latency_ms"]) == (state == "on")

@@ -71,7 +71,7 @@ def test_monocular_sq1_initialises_and_tracks_the_whole_lap(world):
     assert 10 < st.n_keyframes < len(results) / 2 and st.n_map_points > 500
     assert len(slam.keyframe_trajectory()) == st.n_keyframes
     assert slam.map_points().shape == (st.n_map_points, 3)
-    tracker_ms = sum(st.latency[s].mean_ms for s in TRACKER_STAGES)
+    tracker_ms = sum(st.latency[s].mean_ms for s in TRACKER_STAGES if s in st.latency)
     assert tracker_ms < 30
     assert sum(r.is_keyframe for r in results) == st.n_keyframes - 1  # all but the initialisation reference
 
@@ -280,14 +280,18 @@ def projector_fixed(n: int, dim: int, seed: int = 7):
 
 
 def test_features_fixed_in_the_image_do_not_hold_the_camera_still(world):
-    """More image-fixed keypoints than scene ones, with depth: with the check the RGB-D estimate follows the scene,
-    without it the image-fixed matches win and the estimate barely moves (the failure seen on denoised dark IR)."""
+    """More image-fixed keypoints than scene ones, with depth: with the check the RGB-D feature tracker follows the
+    scene, without it the image-fixed matches win and the estimate barely moves (the failure seen on denoised dark
+    IR); with depth odometry too (the default), it follows the scene as well."""
     results = {}
-    for label, config in (("on", SlamConfig()), ("off", SlamConfig(fixed_pattern_share=2.0))):
+    for label, config in (("on", SlamConfig(depth_odometry=False)),
+                          ("off", SlamConfig(depth_odometry=False, fixed_pattern_share=2.0)),
+                          ("with depth odometry", SlamConfig())):
         slam, gt, _ = run(world, "sq1", "rgbd", config=config, features_hook=projector_fixed(400, 256))
         result = ate(gt, slam.trajectory(), "se3")
         results[label] = (result.stats.rmse, path_length(result.aligned) / path_length(result.gt))
-    assert results["on"][0] < 0.01 * path_length(gt) and 0.95 < results["on"][1] < 1.05, results
+    for label in ("on", "with depth odometry"):
+        assert results[label][0] < 0.01 * path_length(gt) and 0.95 < results[label][1] < 1.05, results
     assert results["off"][1] < 0.25, results
 
 

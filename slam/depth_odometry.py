@@ -1,0 +1,217 @@
+"""Frame-to-frame depth odometry: point-to-plane ICP on the depth image aligned to IR1.
+
+The D455's depth comes from matching its two IR images on the projector's dots, so it stays dense in the dark, where
+the denoised IR gives few repeatable corners. Projective data association over a coarse-to-fine pyramid
+(KinectFusion, Newcombe et al. 2011) and the linearised point-to-plane error (Low 2004), Huber-weighted at a robust
+scale of the residuals; a frame pair whose geometry leaves a direction unconstrained (a flat wall) is reported as such.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slam.geometry import invert, se3_exp, se3_log
+
+
+@dataclass(frozen=True)
+class DepthOdometryOptions:
+    finest_width: int = 160  # px: the depth image is halved until it is this wide (160×120 from 640×480)
+    levels: int = 3
+    iterations: tuple[int, ...] = (4, 4, 3)  # per level, coarse to fine
+    max_distance_m: tuple[float, ...] = (0.2, 0.1, 0.05)  # a correspondence farther apart is not one
+    source_stride: int = 2  # every n-th pixel of the current frame (in both directions) at the finest level
+    turn_search_deg: float = 12.0  # yaw guesses within this of the motion model's, scored at the coarsest level
+    turn_step_deg: float = 3.0
+    min_inlier_share: float = 0.7  # of the current frame's points, at the finest level
+    min_constraint: float = 0.018  # eigenvalue of the per-point information below which a direction is left free
+
+
+@dataclass
+class DepthLevel:
+    K: np.ndarray
+    vertex: np.ndarray  # H×W×3 float32 camera-frame points
+    normal: np.ndarray  # H×W×3 float32 unit normals facing the camera
+    valid: np.ndarray  # H×W bool: depth and a normal
+
+
+@dataclass
+class DepthPyramid:
+    """One frame's depth at the odometry's levels, coarse to fine (built once, used as current then reference)."""
+
+    levels: list[DepthLevel]
+
+
+@dataclass
+class DepthAlignment:
+    T_ref_cur: np.ndarray
+    n_inliers: int
+    inlier_share: float
+    rmse_m: float
+    constraint: float  # smallest eigenvalue of the per-point information matrix
+    ok: bool
+
+
+def _halve(z: np.ndarray) -> np.ndarray:
+    """2×2 mean where all four pixels have depth and lie on one surface (no averaging across a depth edge)."""
+    h, w = z.shape[0] // 2 * 2, z.shape[1] // 2 * 2
+    a, b, c, d = z[0:h:2, 0:w:2], z[1:h:2, 0:w:2], z[0:h:2, 1:w:2], z[1:h:2, 1:w:2]
+    lo = np.minimum(np.minimum(a, b), np.minimum(c, d))
+    hi = np.maximum(np.maximum(a, b), np.maximum(c, d))
+    mean = (a + b + c + d) * np.float32(0.25)
+    return np.where((lo > 0) & (hi - lo <= 0.05 * mean), mean, np.float32(0))
+
+
+def _level(z: np.ndarray, K: np.ndarray) -> DepthLevel:
+    h, w = z.shape
+    u = np.arange(w, dtype=np.float32)[None, :]
+    v = np.arange(h, dtype=np.float32)[:, None]
+    V = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=2).astype(np.float32)
+    dx, dy = np.zeros_like(V), np.zeros_like(V)
+    dx[:, 1:-1] = V[:, 2:] - V[:, :-2]
+    dy[1:-1] = V[2:] - V[:-2]
+    N = np.cross(dx, dy)
+    norm = np.linalg.norm(N, axis=2)
+    has = z > 0
+    valid = has & (norm > 0)
+    valid[:, 1:-1] &= has[:, 2:] & has[:, :-2]
+    valid[1:-1] &= has[2:] & has[:-2]
+    valid[:, [0, -1]] = False
+    valid[[0, -1]] = False
+    N /= np.maximum(norm, 1e-12)[..., None]
+    N *= np.where(np.sum(N * V, axis=2) > 0, -1.0, 1.0).astype(np.float32)[..., None]  # face the camera
+    return DepthLevel(K, V, N, valid)
+
+
+def _scaled_K(K: np.ndarray, s: float) -> np.ndarray:
+    """Intrinsics of an image resampled by s (pixel centres kept: c' = (c + 0.5)·s − 0.5)."""
+    Ks = K.astype(np.float64).copy()
+    Ks[0, 0], Ks[1, 1] = K[0, 0] * s, K[1, 1] * s
+    Ks[0, 2], Ks[1, 2] = (K[0, 2] + 0.5) * s - 0.5, (K[1, 2] + 0.5) * s - 0.5
+    return Ks
+
+
+def depth_pyramid(depth_m: np.ndarray, K: np.ndarray, options: DepthOdometryOptions = DepthOdometryOptions(),
+                  ) -> DepthPyramid:
+    """The odometry's levels of a metric depth image (H×W float, 0 = none) taken with intrinsics K."""
+    z = depth_m.astype(np.float32)
+    s = 1.0
+    while z.shape[1] >= 2 * options.finest_width:
+        z, s = _halve(z), s / 2
+    levels = []
+    for i in range(options.levels):
+        levels.append(_level(z, _scaled_K(K, s)))
+        if i < options.levels - 1:
+            z, s = _halve(z), s / 2
+    return DepthPyramid(levels[::-1])
+
+
+@dataclass
+class _Step:
+    T: np.ndarray
+    n_inliers: int
+    rmse_m: float
+    eigval: np.ndarray  # of the per-point information matrix at the last linearisation
+    eigvec: np.ndarray
+
+
+def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, max_distance: float,
+             min_constraint: float) -> _Step | None:
+    """Gauss-Newton on the point-to-plane error of src (N×3, current camera) against ref; None: no overlap."""
+    h, w = ref.valid.shape
+    step = None
+    for _ in range(iterations):
+        p = src @ T[:3, :3].T + T[:3, 3]
+        z = p[:, 2]
+        front = z > 1e-3
+        iz = 1.0 / np.where(front, z, 1.0)
+        u = np.rint(ref.K[0, 0] * p[:, 0] * iz + ref.K[0, 2]).astype(np.int64)
+        v = np.rint(ref.K[1, 1] * p[:, 1] * iz + ref.K[1, 2]).astype(np.int64)
+        keep = np.flatnonzero(front & (u >= 0) & (u < w) & (v >= 0) & (v < h))
+        keep = keep[ref.valid[v[keep], u[keep]]]
+        p = p[keep]
+        d = p - ref.vertex[v[keep], u[keep]]
+        n = ref.normal[v[keep], u[keep]].astype(np.float64)
+        close = np.einsum("ij,ij->i", d, d) < max_distance**2
+        p, n, d = p[close], n[close], d[close]
+        if len(p) < 6:
+            return None
+        r = np.einsum("ij,ij->i", n, d)
+        J = np.hstack([np.cross(p, n), n])  # d r / d(ω, v) for the left perturbation T ← exp(δ)·T
+        scale = 1.4826 * np.median(np.abs(r)) + 1e-4
+        weight = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))  # Huber at 1.345 σ
+        Jw = J * weight[:, None]
+        H = Jw.T @ J
+        delta = -np.linalg.solve(H + 1e-9 * np.eye(6), Jw.T @ r)
+        eigval, eigvec = np.linalg.eigh(H / len(r))
+        constrained = eigvec[:, eigval >= min_constraint]
+        delta = constrained @ (constrained.T @ delta)  # no step along a direction the geometry leaves free
+        T = se3_exp(delta) @ T
+        step = _Step(T, len(r), float(np.sqrt(np.mean(r * r))), eigval, eigvec)
+        if np.abs(delta).max() < 1e-6:
+            break
+    return step
+
+
+def _point_to_plane_cost(ref: DepthLevel, src: np.ndarray, T: np.ndarray, truncation: float) -> float:
+    """Truncated point-to-plane cost of src under T with projective association; a point without a partner costs
+    the truncation."""
+    h, w = ref.valid.shape
+    p = src @ T[:3, :3].T + T[:3, 3]
+    z = np.maximum(p[:, 2], 1e-3)
+    u = np.rint(ref.K[0, 0] * p[:, 0] / z + ref.K[0, 2]).astype(np.int64)
+    v = np.rint(ref.K[1, 1] * p[:, 1] / z + ref.K[1, 2]).astype(np.int64)
+    inside = (p[:, 2] > 1e-3) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    cost = np.full(len(src), truncation**2)
+    k = np.flatnonzero(inside)
+    k = k[ref.valid[v[k], u[k]]]
+    r = np.einsum("ij,ij->i", ref.normal[v[k], u[k]], p[k] - ref.vertex[v[k], u[k]])
+    cost[k] = np.minimum(r * r, truncation**2)
+    return float(cost.sum())
+
+
+def _best_turn(ref: DepthLevel, src: np.ndarray, T: np.ndarray, options: DepthOdometryOptions) -> np.ndarray:
+    """The guess turned about the camera's vertical axis by whichever yaw fits the coarse depth best: a motion model
+    misses the start and end of a turn by a whole turn step, and from there ICP falls into a wrong minimum."""
+    best, best_cost = T, np.inf
+    for yaw in np.radians(np.arange(-options.turn_search_deg, options.turn_search_deg + 1e-9, options.turn_step_deg)):
+        candidate = T @ se3_exp(np.array([0.0, yaw, 0.0, 0.0, 0.0, 0.0]))
+        cost = _point_to_plane_cost(ref, src, candidate, options.max_distance_m[0])
+        if cost < best_cost:
+            best, best_cost = candidate, cost
+    return best
+
+
+def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
+          options: DepthOdometryOptions = DepthOdometryOptions()) -> DepthAlignment:
+    """The pose of the current frame in the reference frame's camera, refined from T_ref_cur; along directions the
+    geometry leaves free (solution remapping, Zhang, Kaess & Singh 2016) it keeps the guess."""
+    T0 = np.asarray(T_ref_cur, np.float64)
+    T = T0.copy()
+    step = None
+    last = len(reference.levels) - 1
+    if options.turn_search_deg > 0:
+        coarse = current.levels[0]
+        T = _best_turn(reference.levels[0], coarse.vertex[coarse.valid].astype(np.float64), T, options)
+    for i, (ref, cur) in enumerate(zip(reference.levels, current.levels)):
+        stride = options.source_stride if i == last else 1
+        src = cur.vertex[::stride, ::stride][cur.valid[::stride, ::stride]].astype(np.float64)
+        # the coarse levels have too few points to tell a free direction: they step freely, the finest level decides
+        step = _iterate(ref, src, T, options.iterations[i], options.max_distance_m[i],
+                        options.min_constraint if i == last else 0.0)
+        if step is None:
+            return DepthAlignment(T0.copy(), 0, 0.0, np.inf, 0.0, False)
+        T = step.T
+    free = step.eigval < options.min_constraint
+    if free.any():  # early steps, before the rotation was right, may have moved along a free direction: undo that
+        constrained = step.eigvec[:, ~free]
+        T = se3_exp(constrained @ (constrained.T @ se3_log(T @ invert(T0)))) @ T0
+        step = _iterate(reference.levels[last], src, T, options.iterations[last], options.max_distance_m[last],
+                        options.min_constraint) or step
+    share = step.n_inliers / max(len(src), 1)
+    free = step.eigval < options.min_constraint
+    # a free direction that is mostly rotation: the guess's turn rate decided it, and that is what a motion model gets
+    # wrong (the start and end of a turn); a free translation keeps the guess's speed, which a robot holds
+    turn_free = bool(np.any(np.linalg.norm(step.eigvec[:3, free], axis=0) > 0.5))
+    return DepthAlignment(step.T, step.n_inliers, share, step.rmse_m, float(step.eigval[0]),
+                          share >= options.min_inlier_share and not turn_free)

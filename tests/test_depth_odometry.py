@@ -1,0 +1,90 @@
+"""Depth odometry (point-to-plane ICP) on depth images ray-cast in a box room: recovery, free directions, pyramid."""
+import numpy as np
+import pytest
+
+from datasets.camera import D455_IR_640
+from slam.depth_odometry import DepthOdometryOptions, _halve, align, depth_pyramid
+from slam.geometry import invert, rotation_angle, se3_exp, se3_log
+from slam.synthetic import SensorModel, depth_image, make_room
+
+ROOM = make_room(n_landmarks=10, seed=0)  # a 6 × 6 × 2.6 m box: four walls, floor and ceiling
+CAM = D455_IR_640.scaled(0.5)  # the size `slam run` gives CLEAR-IR: 320×240
+
+
+def look_at(position, target) -> np.ndarray:
+    """T_world_cam of a camera at `position` looking at `target` (world z up; camera y down)."""
+    forward = np.asarray(target, float) - position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([right, np.cross(forward, right), forward])
+    T[:3, 3] = position
+    return T
+
+
+def pyramid_at(T_world_cam, seed=0, camera=CAM):
+    depth = depth_image(ROOM, camera, T_world_cam, SensorModel(), np.random.default_rng(seed))
+    return depth_pyramid(depth.astype(np.float32) * 0.001, camera.K)
+
+
+def errors(T_est, T_true):
+    E = invert(T_true) @ T_est
+    return np.linalg.norm(E[:3, 3]), np.degrees(rotation_angle(E[:3, :3]))
+
+
+def test_recovers_a_step_and_a_missed_turn_where_three_planes_are_seen():
+    """Looking into a corner (two walls and the floor): every direction is constrained."""
+    T_a = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
+    for step in (se3_exp(np.array([0.0, 0.0, 0.0, 0.03, 0.0, 0.08])),  # 8 cm forward, 3 cm right
+                 se3_exp(np.array([0.0, np.radians(6.0), 0.0, 0.0, 0.0, 0.08]))):  # a 6° turn the guess misses
+        T_b = T_a @ step
+        result = align(pyramid_at(T_a, 1), pyramid_at(T_b, 2), np.eye(4))
+        t_err, r_err = errors(result.T_ref_cur, step)
+        assert result.ok and result.inlier_share > 0.8
+        assert t_err < 0.005 and r_err < 0.1, (t_err, r_err)
+
+
+def test_a_direction_the_geometry_leaves_free_keeps_the_guess():
+    """Facing one wall from close by, ICP cannot tell sliding along it: it keeps the guess's lateral motion there
+    (here the guess says 4 cm left, the truth 0) and still corrects the distance to the wall."""
+    T_a = look_at(np.array([2.2, 0.0, 1.3]), [3.0, 0.0, 1.3])  # 0.8 m from the +x wall: nothing else in view
+    truth = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.05]))  # 5 cm towards the wall
+    guess = se3_exp(np.array([0.0, 0.0, 0.0, -0.04, 0.0, 0.0]))  # 4 cm sideways, no forward motion
+    result = align(pyramid_at(T_a, 1), pyramid_at(T_a @ truth, 2), guess)
+    assert result.constraint < DepthOdometryOptions().min_constraint  # reported as under-constrained
+    moved = result.T_ref_cur[:3, 3]
+    assert moved[2] == pytest.approx(0.05, abs=0.004)  # along the wall's normal: measured
+    assert moved[0] == pytest.approx(-0.04, abs=0.004)  # along the wall: the guess, not a slide anywhere else
+
+
+def test_a_frame_without_depth_is_refused_not_guessed():
+    T_a = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
+    empty = depth_pyramid(np.zeros((CAM.height, CAM.width), np.float32), CAM.K)
+    result = align(pyramid_at(T_a), empty, np.eye(4))
+    assert not result.ok and result.n_inliers == 0
+    assert np.array_equal(result.T_ref_cur, np.eye(4))
+
+
+def test_pyramid_levels_keep_the_geometry():
+    """Halving keeps pixel centres (c' = (c + 0.5)/2 − 0.5): every level's vertices lie on the same planes."""
+    T = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
+    pyramid = pyramid_at(T, camera=D455_IR_640)
+    assert [lvl.valid.shape for lvl in pyramid.levels] == [(30, 40), (60, 80), (120, 160)]
+    for level in pyramid.levels:
+        X = level.vertex[level.valid] @ T[:3, :3].T + T[:3, 3]
+        # distance of each world point to the nearest face of the box
+        d = np.minimum(np.abs(X - ROOM.room_min), np.abs(X - ROOM.room_max)).min(axis=1)
+        assert np.median(d) < 0.01
+
+
+def test_halving_does_not_average_across_a_depth_edge():
+    z = np.full((4, 4), 1.0, np.float32)
+    z[:, 1:] = 3.0  # an edge inside the first 2×2 blocks
+    half = _halve(z)
+    assert half[0, 0] == 0 and half[0, 1] == pytest.approx(3.0)
+
+
+def test_se3_log_inverts_se3_exp():
+    for xi in (np.array([0.1, -0.2, 0.3, 1.0, 2.0, 3.0]), np.array([0.0, 0.0, 0.0, 0.5, 0.0, 0.0])):
+        assert np.allclose(se3_log(se3_exp(xi)), xi, atol=1e-9)
