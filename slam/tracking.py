@@ -20,10 +20,10 @@ import numpy as np
 
 from frontend.features import Features
 from slam.config import SlamConfig
+from slam.geometry import invert
 from slam.local_mapping import visible_mask
 from slam.map import Keyframe, Map
 from slam.matcher import Matcher
-from slam.geometry import invert
 from slam.pose_refinement import CHI2_2D, pnp_ransac, refine_pose, reprojection_chi2
 
 
