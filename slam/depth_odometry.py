@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slam.geometry import invert, se3_exp, se3_log
+from slam.geometry import invert, orthonormalised, se3_exp, se3_log
 
 
 @dataclass(frozen=True)
@@ -187,7 +187,7 @@ def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
           options: DepthOdometryOptions = DepthOdometryOptions()) -> DepthAlignment:
     """The pose of the current frame in the reference frame's camera, refined from T_ref_cur; along directions the
     geometry leaves free (solution remapping, Zhang, Kaess & Singh 2016) it keeps the guess."""
-    T0 = np.asarray(T_ref_cur, np.float64)
+    T0 = orthonormalised(T_ref_cur)
     T = T0.copy()
     step = None
     last = len(reference.levels) - 1

@@ -19,6 +19,15 @@ def invert(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def orthonormalised(T: np.ndarray) -> np.ndarray:
+    """T with its rotation block projected onto the nearest rotation (SVD). A pose refined from a composed guess
+    keeps the guess's rounding off SO(3), and the constant-velocity model compounds it: about fourfold a frame."""
+    U, _, Vt = np.linalg.svd(T[:3, :3])
+    out = np.array(T, np.float64)
+    out[:3, :3] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return out
+
+
 def transform(T: np.ndarray, X: np.ndarray) -> np.ndarray:
     """Apply a 4×4 rigid or similarity transform to N×3 points."""
     return X @ T[:3, :3].T + T[:3, 3]

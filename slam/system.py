@@ -24,7 +24,7 @@ from slam.bundle_adjustment import BundleOptions, bundle_adjust
 from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
 from slam.depth_odometry import DepthPyramid, align, depth_pyramid
-from slam.geometry import backproject, invert, transform
+from slam.geometry import backproject, invert, rotation_angle, transform
 from slam.local_mapping import LocalMapper
 from slam.loop_closing import LoopCloser
 from slam.map import Keyframe, Map
@@ -391,9 +391,9 @@ class Slam:
         fixed = None if self._previous_features is None else image_fixed_keypoints(
             self._previous_features, features, self.matcher, c.fixed_pattern_px)
         lat["image_fixed"] = (time.perf_counter() - t0) * 1e3
-        T_depth = self._depth_odometry(index, T_pred, lat)
-        if T_depth is not None:  # the depth fixed the pose, if the features agree: they only need their map points
-            est = self._tracker.associate(features, T_depth, self._ref_kf, fixed)
+        T_depth_predicted = self._depth_odometry(index, T_pred, lat)
+        if T_depth_predicted is not None:  # the depth fixed the pose, if the features agree: they only need their
+            est = self._tracker.associate(features, T_depth_predicted, self._ref_kf, fixed)  # map points
             lat.update(est.latency_ms)
             if est.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
                 return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
@@ -403,14 +403,24 @@ class Slam:
         if est.n_inliers < c.min_tracked:
             return self._lost(index, t, features, est, lat)
         # ICP again from the features' pose (the motion model missed a turn, or put ICP in a wrong minimum); its
-        # pose is kept when it explains the features about as well as their own does
+        # pose is kept when it explains the features about as well as their own does, or, when both starts
+        # converged to one pose, when it keeps a smaller share: noisy matches let PnP fit its own pose best
         T_depth = self._depth_odometry(index, est.T_world_cam, lat)
         if T_depth is not None:
             est_depth = self._tracker.associate(features, T_depth, self._ref_kf, fixed)
             lat.update({k: lat.get(k, 0.0) + v for k, v in est_depth.latency_ms.items()})
-            if est_depth.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * est.n_inliers):
+            share = c.depth_feature_agreement
+            if T_depth_predicted is not None and self._same_pose(T_depth, T_depth_predicted):
+                share = c.depth_converged_agreement
+            if est_depth.n_inliers >= max(c.min_tracked, share * est.n_inliers):
                 est = est_depth
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
+
+    def _same_pose(self, T_a: np.ndarray, T_b: np.ndarray) -> bool:
+        D = invert(T_a) @ T_b
+        c = self.config
+        return bool(np.linalg.norm(D[:3, 3]) <= c.depth_converged_m
+                    and np.degrees(rotation_angle(D[:3, :3])) <= c.depth_converged_deg)
 
     def _depth_odometry(self, index: int, T_guess: np.ndarray, lat: dict[str, float]) -> np.ndarray | None:
         """T_world_cam by ICP against the frame before, from T_guess (directions the geometry leaves free keep the

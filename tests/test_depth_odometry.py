@@ -45,6 +45,19 @@ def test_recovers_a_step_and_a_missed_turn_where_three_planes_are_seen():
         assert t_err < 0.005 and r_err < 0.1, (t_err, r_err)
 
 
+def test_a_guess_off_the_rotations_comes_back_a_rotation():
+    """The motion model composes poses frame after frame; ICP must hand back a rigid pose, not the guess's rounding
+    (it grew about fourfold a frame through the velocity, to a 3.5° error after 20 depth-posed frames)."""
+    T_a = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
+    step = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.08]))
+    guess = step.copy()
+    guess[:3, :3] *= 1.002  # a scaled "rotation", as composition drifts to
+    result = align(pyramid_at(T_a, 1), pyramid_at(T_a @ step, 2), guess)
+    R = result.T_ref_cur[:3, :3]
+    assert np.abs(R.T @ R - np.eye(3)).max() < 1e-12 and np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+    assert errors(result.T_ref_cur, step)[0] < 0.005
+
+
 def test_a_direction_the_geometry_leaves_free_keeps_the_guess():
     """Facing one wall from close by, ICP cannot tell sliding along it: it keeps the guess's lateral motion there
     (here the guess says 4 cm left, the truth 0) and still corrects the distance to the wall."""

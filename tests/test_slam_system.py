@@ -295,6 +295,20 @@ def test_features_fixed_in_the_image_do_not_hold_the_camera_still(world):
     assert results["off"][1] < 0.25, results
 
 
+def test_a_depth_pose_both_icp_starts_agree_on_stands_against_noisy_features(world):
+    """Features as poor as denoised dark IR (3 px noise, 40 % outliers): PnP fits its own pose best, so the ICP pose
+    keeps fewer of its inliers though it is the better one. Where ICP from the motion model and from the features'
+    pose converge to one pose, a smaller share suffices; with that share as strict as otherwise, the error doubles."""
+    poor = SensorModel(max_features=250, pixel_noise=3.0, descriptor_noise=0.8, outlier_fraction=0.4)
+    rmse, posed = {}, {}
+    for share in (SlamConfig().depth_converged_agreement, SlamConfig().depth_feature_agreement):
+        slam, gt, results = run(world, "sq1", "rgbd", config=SlamConfig(depth_converged_agreement=share), sensor=poor)
+        assert sum(r.state is TrackingState.OK for r in results) >= 0.9 * len(results)
+        rmse[share], posed[share] = ate(gt, slam.trajectory(), "se3").stats.rmse, slam.stats.n_depth_posed
+    default, strict = SlamConfig().depth_converged_agreement, SlamConfig().depth_feature_agreement
+    assert rmse[default] < 0.6 * rmse[strict] and posed[default] > posed[strict], (rmse, posed)
+
+
 def test_monocular_initialisation_ignores_pairs_fixed_in_the_image(world):
     """Image-fixed pairs outnumber the scene's and have no parallax: left in, they make every attempt fail."""
     slam, gt, results = run(world, "sq1", "mono", features_hook=projector_fixed(400, 256))
