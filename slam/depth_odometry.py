@@ -186,14 +186,26 @@ def _best_turn(ref: DepthLevel, src: np.ndarray, T: np.ndarray, options: DepthOd
 def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
           options: DepthOdometryOptions = DepthOdometryOptions()) -> DepthAlignment:
     """The pose of the current frame in the reference frame's camera, refined from T_ref_cur; along directions the
-    geometry leaves free (solution remapping, Zhang, Kaess & Singh 2016) it keeps the guess."""
+    geometry leaves free (solution remapping, Zhang, Kaess & Singh 2016) it keeps the guess. ICP runs from the guess
+    and, where the coarse yaw search prefers another turn, from that too; the alignment that explains more of the
+    frame wins (the coarsest depth alone sometimes prefers a wrong turn by a step)."""
     T0 = orthonormalised(T_ref_cur)
-    T = T0.copy()
-    step = None
-    last = len(reference.levels) - 1
+    result = _refine(reference, current, T0, T0, options)
     if options.turn_search_deg > 0:
         coarse = current.levels[0]
-        T = _best_turn(reference.levels[0], coarse.vertex[coarse.valid].astype(np.float64), T, options)
+        turned = _best_turn(reference.levels[0], coarse.vertex[coarse.valid].astype(np.float64), T0, options)
+        if not np.array_equal(turned, T0):
+            other = _refine(reference, current, turned, T0, options)
+            if (other.ok, other.inlier_share) > (result.ok, result.inlier_share):
+                result = other
+    return result
+
+
+def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: np.ndarray,
+            options: DepthOdometryOptions) -> DepthAlignment:
+    """Coarse-to-fine ICP from T; free directions keep the guess T0."""
+    step = None
+    last = len(reference.levels) - 1
     for i, (ref, cur) in enumerate(zip(reference.levels, current.levels)):
         stride = options.source_stride if i == last else 1
         src = cur.vertex[::stride, ::stride][cur.valid[::stride, ::stride]].astype(np.float64)

@@ -392,28 +392,33 @@ class Slam:
             self._previous_features, features, self.matcher, c.fixed_pattern_px)
         lat["image_fixed"] = (time.perf_counter() - t0) * 1e3
         T_depth_predicted = self._depth_odometry(index, T_pred, lat)
+        est_predicted = None
         if T_depth_predicted is not None:  # the depth fixed the pose, if the features agree: they only need their
-            est = self._tracker.associate(features, T_depth_predicted, self._ref_kf, fixed)  # map points
-            lat.update(est.latency_ms)
-            if est.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
-                return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
+            est_predicted = self._tracker.associate(features, T_depth_predicted, self._ref_kf, fixed)  # map points
+            lat.update(est_predicted.latency_ms)
+            if est_predicted.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
+                return self._accept(index, t, features, kp_depth, est_predicted, lat, relocalised=False)
         est = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
                                   c.search_radius_no_motion, image_fixed=fixed, previous_inliers=self._last_inliers)
         lat.update({k: lat.get(k, 0.0) + v for k, v in est.latency_ms.items()})
         if est.n_inliers < c.min_tracked:
             return self._lost(index, t, features, est, lat)
-        # ICP again from the features' pose (the motion model missed a turn, or put ICP in a wrong minimum); its
-        # pose is kept when it explains the features about as well as their own does, or, when both starts
-        # converged to one pose, when it keeps a smaller share: noisy matches let PnP fit its own pose best
+        # ICP again from the features' pose (the motion model missed a turn, or put ICP in a wrong minimum). An ICP
+        # pose, from either start, is kept when it explains the features about as well as their own pose does, or,
+        # when both starts converged to one pose, when it keeps a smaller share: noisy matches let PnP fit its own
+        # pose best
+        candidates = [est_predicted] if est_predicted is not None else []
         T_depth = self._depth_odometry(index, est.T_world_cam, lat)
+        share = c.depth_feature_agreement
         if T_depth is not None:
             est_depth = self._tracker.associate(features, T_depth, self._ref_kf, fixed)
             lat.update({k: lat.get(k, 0.0) + v for k, v in est_depth.latency_ms.items()})
-            share = c.depth_feature_agreement
+            candidates.append(est_depth)
             if T_depth_predicted is not None and self._same_pose(T_depth, T_depth_predicted):
                 share = c.depth_converged_agreement
-            if est_depth.n_inliers >= max(c.min_tracked, share * est.n_inliers):
-                est = est_depth
+        agreeing = [e for e in candidates if e.n_inliers >= max(c.min_tracked, share * est.n_inliers)]
+        if agreeing:
+            est = max(agreeing, key=lambda e: e.n_inliers)
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
 
     def _same_pose(self, T_a: np.ndarray, T_b: np.ndarray) -> bool:

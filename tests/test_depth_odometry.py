@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from datasets.camera import D455_IR_640
+from slam import depth_odometry
 from slam.depth_odometry import DepthOdometryOptions, _halve, align, depth_pyramid
 from slam.geometry import invert, rotation_angle, se3_exp, se3_log
 from slam.synthetic import SensorModel, depth_image, make_room
@@ -43,6 +44,18 @@ def test_recovers_a_step_and_a_missed_turn_where_three_planes_are_seen():
         t_err, r_err = errors(result.T_ref_cur, step)
         assert result.ok and result.inlier_share > 0.8
         assert t_err < 0.005 and r_err < 0.1, (t_err, r_err)
+
+
+def test_a_wrong_pick_of_the_yaw_search_does_not_override_a_good_guess(monkeypatch):
+    """The coarsest depth alone sometimes prefers a wrong turn; ICP also runs from the guess itself, and the
+    alignment that explains more of the frame wins (here the search is made to pick a 25° wrong turn)."""
+    T_a = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
+    step = se3_exp(np.array([0.0, 0.0, 0.0, 0.02, 0.0, 0.08]))
+    wrong = se3_exp(np.array([0.0, np.radians(25.0), 0.0, 0.0, 0.0, 0.0]))
+    monkeypatch.setattr(depth_odometry, "_best_turn", lambda ref, src, T, options: T @ wrong)
+    result = align(pyramid_at(T_a, 1), pyramid_at(T_a @ step, 2), step)
+    t_err, r_err = errors(result.T_ref_cur, step)
+    assert result.ok and t_err < 0.005 and r_err < 0.1, (t_err, r_err)
 
 
 def test_a_guess_off_the_rotations_comes_back_a_rotation():
