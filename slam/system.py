@@ -322,6 +322,10 @@ class Slam:
         kf1 = self.map.add_keyframe(index, t, T_world_0 @ T_0_1, features)
         ids = self.map.add_points(kf1, kp_cur, transform(T_world_0, X_0 * scale))
         self.map.add_observations(kf0, kp_ref, ids)
+        # the two-view inliers are few on dark frames (~40): the pair's other keypoints are matched along their
+        # epipolar lines too, as ORB-SLAM's local mapping does with the first two keyframes, or the next frame finds
+        # too few of them to track
+        self._mapper.triangulate_with(kf1, kf0)
         self._records.append(_FrameRecord(kf0.t, kf0.id, np.eye(4), 1.0))
         self._add_to_database(kf0)
         self._start_tracking(kf1, index)

@@ -76,6 +76,20 @@ def test_monocular_sq1_initialises_and_tracks_the_whole_lap(world):
     assert sum(r.is_keyframe for r in results) == st.n_keyframes - 1  # all but the initialisation reference
 
 
+def test_monocular_initialisation_also_triangulates_along_epipolar_lines(world):
+    """Only the pairs two-view RANSAC kept make the first points; the two keyframes' other keypoints are then matched
+    along their epipolar lines (ORB-SLAM hands both to local mapping). Here the initial search is held to 12 px, so
+    it finds only the pairs that moved least: the map starts with the others too."""
+    slam = Slam(CAM, "mono", SlamConfig(init_search_radius=12.0))
+    gt = decimate(make_trajectory("sq1", CENTRE, HALF, TARGET, seed=1), EVERY)
+    for frame in sequence(world, CAM, gt, SENSOR, seed=3):
+        result = slam.process(frame.t, frame.features)
+        if result.initialised:
+            break
+    assert result.initialised
+    assert slam.stats.n_map_points > 2 * result.n_inliers, (slam.stats.n_map_points, result.n_inliers)
+
+
 def distance_to_room(world, X):
     """Distance of each point to the nearest wall or the floor."""
     walls = np.minimum(np.abs(X[:, :2] - world.room_min[:2]), np.abs(world.room_max[:2] - X[:, :2])).min(1)
