@@ -42,6 +42,13 @@ class Features:
         return Features(self.keypoints[index], self.scores[index], self.descriptors[index], self.binary,
                         self.image_size)
 
+    def appended(self, keypoints: np.ndarray, descriptors: np.ndarray) -> Features:
+        """These features followed by more keypoints (score 0, so they stay behind every detected one)."""
+        return Features(np.concatenate([self.keypoints, keypoints.astype(np.float32)]),
+                        np.concatenate([self.scores, np.zeros(len(keypoints), np.float32)]),
+                        np.concatenate([self.descriptors, descriptors.astype(self.descriptors.dtype)]), self.binary,
+                        self.image_size)
+
     @staticmethod
     def empty(dim: int, binary: bool, image_size: tuple[int, int]) -> Features:
         dtype = np.uint8 if binary else np.float32

@@ -24,6 +24,16 @@ class SlamConfig:
     fixed_pattern_px: float = 2.0
     fixed_pattern_share: float = 0.3  # still share of the PnP inliers above which the moved matches are tried alone
     fixed_pattern_min_inliers: int = 20  # PnP inliers the moved matches need to outvote the still ones
+    # optical flow (slam/optical_flow.py): the last frame's map points followed into this one
+    optical_flow: bool = True
+    flow_image_scale: float = 0.5  # the images are followed at this scale (faster, and a wider window)
+    flow_window: int = 31  # px, Lucas-Kanade window at that scale
+    flow_levels: int = 2  # pyramid levels above it
+    flow_max_forward_backward_px: float = 1.0
+    flow_min_share: float = 0.5  # the followed pose stands if it keeps this share of the last frame's inliers
+    flow_candidates: int = 300  # keypoints without a map point a keyframe starts following
+    flow_candidate_keyframes: int = 5  # a candidate not triangulated within this many keyframes is dropped
+    flow_min_parallax_deg: float = 1.0
 
     # keyframe decision
     keyframe_tracked_ratio: float = 0.8  # new keyframe when tracked points drop below this share of the reference's

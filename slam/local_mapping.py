@@ -56,14 +56,30 @@ def fuse_points_into(map_: Map, kf: Keyframe, point_ids: np.ndarray, K: np.ndarr
     return len(pairs)
 
 
+def triangulate_checked(K: np.ndarray, T_world_a: np.ndarray, T_world_b: np.ndarray, xa: np.ndarray, xb: np.ndarray,
+                        pixel_sigma: float, min_parallax_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """N×3 world points of N pixel pairs and which of them to keep: in front of both views, reprojected within χ²
+    (2 dof), and seen under at least `min_parallax_deg` between the two rays."""
+    X = triangulate(K, T_world_a, T_world_b, xa, xb)
+    uva, za = project(K, invert(T_world_a), X)
+    uvb, zb = project(K, invert(T_world_b), X)
+    s2 = pixel_sigma**2
+    good = np.isfinite(X).all(1) & (za > 0) & (zb > 0)
+    good &= (np.sum((uva - xa) ** 2, 1) < CHI2_2D * s2) & (np.sum((uvb - xb) ** 2, 1) < CHI2_2D * s2)
+    good &= parallax_cosines(X, T_world_a[:3, 3], T_world_b[:3, 3]) < np.cos(np.radians(min_parallax_deg))
+    return X, good
+
+
 class LocalMapper:
     def __init__(self, map_: Map, K: np.ndarray, config: SlamConfig, matcher: Matcher, rgbd: bool):
         self.map, self.K, self.config, self.matcher, self.rgbd = map_, K, config, matcher, rgbd
         self.bundle_options = BundleOptions(config.pixel_sigma, config.ba_iterations,
                                             config.stereo_baseline if rgbd else None)
 
-    def process_keyframe(self, kf: Keyframe) -> dict[str, float]:
-        """Cull, triangulate, fuse and bundle-adjust around a newly inserted keyframe; stage latencies in ms."""
+    def process_keyframe(self, kf: Keyframe, epipolar: bool = True) -> dict[str, float]:
+        """Cull, triangulate (descriptor matches along epipolar lines, unless `epipolar` is False because the
+        caller makes new points otherwise), fuse and bundle-adjust around a newly inserted keyframe; stage
+        latencies in ms."""
         lat: dict[str, float] = {}
         t0 = time.perf_counter()
         self.cull_recent_points(kf)
@@ -71,7 +87,7 @@ class LocalMapper:
         if len(neighbours) == 0 and kf.id > 0:
             neighbours = np.array([kf.id - 1])
         t1 = time.perf_counter()
-        for nb in neighbours[: self.config.triangulation_neighbours]:
+        for nb in neighbours[: self.config.triangulation_neighbours if epipolar else 0]:
             self.triangulate_with(kf, self.map.keyframes[nb])
         t2 = time.perf_counter()
         for nb in neighbours[: self.config.triangulation_neighbours]:
@@ -124,13 +140,8 @@ class LocalMapper:
         if len(pairs) == 0:
             return 0
         ia, ib = free_a[pairs[:, 0]], free_b[pairs[:, 1]]
-        xa, xb = xa_all[pairs[:, 0]], xb_all[pairs[:, 1]]
-        X = triangulate(self.K, kf.T_world_cam, nb.T_world_cam, xa, xb)
-        uva, za = project(self.K, invert(kf.T_world_cam), X)
-        uvb, zb = project(self.K, invert(nb.T_world_cam), X)
-        good = np.isfinite(X).all(1) & (za > 0) & (zb > 0)
-        good &= (np.sum((uva - xa) ** 2, 1) < CHI2_2D * s2) & (np.sum((uvb - xb) ** 2, 1) < CHI2_2D * s2)
-        good &= parallax_cosines(X, kf.centre, nb.centre) < np.cos(np.radians(self.config.min_parallax_deg))
+        X, good = triangulate_checked(self.K, kf.T_world_cam, nb.T_world_cam, xa_all[pairs[:, 0]],
+                                      xb_all[pairs[:, 1]], self.config.pixel_sigma, self.config.min_parallax_deg)
         if not good.any():
             return 0
         ids = self.map.add_points(kf, ia[good], X[good])

@@ -200,7 +200,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
                 t1 = time.perf_counter()
                 features = extractor.extract(clean)
                 t2 = time.perf_counter()
-                result = slam.process(frame.t, features, depth if options.mode == "rgbd" else None)
+                result = slam.process(frame.t, features, depth if options.mode == "rgbd" else None, clean)
                 t3 = time.perf_counter()
                 for stage, ms in (("read", (t0 - t_read) * 1e3), ("preprocess", (t1 - t0) * 1e3),
                                   ("extract", (t2 - t1) * 1e3), ("track_total", (t3 - t2) * 1e3)):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from datasets.camera import Camera
@@ -25,10 +26,11 @@ from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
 from slam.depth_odometry import DepthPyramid, align, depth_pyramid
 from slam.geometry import backproject, invert, rotation_angle, transform
-from slam.local_mapping import LocalMapper
+from slam.local_mapping import LocalMapper, triangulate_checked
 from slam.loop_closing import LoopCloser
 from slam.map import Keyframe, Map
 from slam.matcher import Matcher, NearestNeighbourMatcher
+from slam.optical_flow import Candidates, PointTracks, follow
 from slam.place_recognition import KeyframeDatabase
 from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
 from slam.tracking import FrameEstimate, Tracker, image_fixed_keypoints
@@ -36,8 +38,8 @@ from slam.two_view import TwoViewOptions, TwoViewReconstruction, reconstruct
 from slam.vocabulary import Vocabulary
 
 MODES = ("mono", "rgbd")
-TRACKER_STAGES = ("depth_pyramid", "depth_odometry", "image_fixed", "local_map", "match", "pnp", "refine",
-                  "search_local_map", "keyframe_decision")
+TRACKER_STAGES = ("depth_pyramid", "depth_odometry", "image_fixed", "optical_flow", "local_map", "match", "pnp",
+                  "refine", "search_local_map", "keyframe_decision")
 
 
 @dataclass
@@ -102,6 +104,11 @@ class Slam:
         self._n_depth_posed = 0
         self._last_index = -1
         self._previous_features: Features | None = None  # of the frame before, for image-fixed keypoints
+        self._previous_image: np.ndarray | None = None  # of the frame before, for optical flow
+        self._image: np.ndarray | None = None  # of this frame
+        self._tracks: PointTracks | None = None  # where the last tracked frame saw its map points
+        self._candidates: Candidates | None = None  # keyframe keypoints without a point, followed to triangulate
+        self._followed_at = -1  # the frame optical flow last moved the candidates to
         self._anchor: _LossAnchor | None = None
         self._depth_pyramid: DepthPyramid | None = None  # of the frame before (RGB-D)
         self._pyramid: DepthPyramid | None = None  # of this frame
@@ -110,16 +117,22 @@ class Slam:
         self._loops: LoopCloser | None = None
 
     # ---- public API ------------------------------------------------------------------------------------------
-    def process(self, t: float, features: Features, depth: np.ndarray | None = None) -> TrackingResult:
-        """Track one frame. In 'rgbd' mode `depth` is H×W uint16 aligned to IR1 (None: no depth this frame)."""
-        self._check_input(features, depth)
+    def process(self, t: float, features: Features, depth: np.ndarray | None = None,
+                image: np.ndarray | None = None) -> TrackingResult:
+        """Track one frame. In 'rgbd' mode `depth` is H×W uint16 aligned to IR1 (None: no depth this frame).
+        `image`: the H×W uint8 image the features came from; with it, optical flow follows the map points from the
+        frame before (None: descriptors only)."""
+        self._check_input(features, depth, image)
+        c = self.config
+        if c.optical_flow and image is not None:
+            self._image = image if c.flow_image_scale == 1 else cv2.resize(
+                image, None, fx=c.flow_image_scale, fy=c.flow_image_scale, interpolation=cv2.INTER_AREA)
         if self.map is None:
             self._create_map(features)
         index = self._frame_index
         self._frame_index += 1
         kp_depth, pyramid_ms = None, None
         if self.mode == "rgbd" and depth is not None:
-            c = self.config
             kp_depth = depth_at_keypoints(depth, features.keypoints, c.depth_scale, c.min_depth, c.max_depth)
             if c.depth_odometry:
                 t0 = time.perf_counter()
@@ -134,6 +147,7 @@ class Slam:
         else:
             result = self._relocalise(index, t, features, kp_depth)
         self._previous_features = features
+        self._previous_image, self._image = self._image, None
         self._depth_pyramid, self._pyramid = self._pyramid, None
         if result.state is TrackingState.LOST:
             self._n_lost += 1
@@ -211,8 +225,11 @@ class Slam:
             initialised_at=self._initialised_at, latency=lat, n_depth_posed=self._n_depth_posed)
 
     # ---- set-up ----------------------------------------------------------------------------------------------
-    def _check_input(self, features: Features, depth: np.ndarray | None) -> None:
+    def _check_input(self, features: Features, depth: np.ndarray | None, image: np.ndarray | None) -> None:
         size = (self.camera.width, self.camera.height)
+        if image is not None and (image.dtype != np.uint8 or image.shape != size[::-1]):
+            raise InputError(f"slam: the image is {image.dtype} {image.shape[1::-1]}, expected uint8 "
+                             f"{size[0]}×{size[1]}")
         if tuple(features.image_size) != size:
             raise InputError(f"slam: features come from a {features.image_size[0]}×{features.image_size[1]} image but "
                              f"the camera is {size[0]}×{size[1]}")
@@ -368,6 +385,55 @@ class Slam:
         self._ref_kf = kf
         self._last_kf_index = index
         self._records.append(_FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
+        self._tracks = self._keyframe_tracks(kf)
+        self._candidates = self._new_candidates(kf, None) if self._image is not None else None
+        self._followed_at = index
+
+    def _keyframe_tracks(self, kf: Keyframe) -> PointTracks:
+        """Every map point a keyframe observes (the ones it made and those optical flow followed into it)."""
+        seen = np.flatnonzero(kf.point_ids >= 0)
+        return PointTracks(kf.features.keypoints[seen].astype(np.float64), kf.point_ids[seen])
+
+    def _new_candidates(self, kf: Keyframe, kept: Candidates | None,
+                        image_fixed: np.ndarray | None = None) -> Candidates:
+        """The candidates still followed, and the keyframe's strongest keypoints with no map point that are not
+        image-fixed and not already followed (within the fixed-pattern radius of one)."""
+        c = self.config
+        free = kf.point_ids < 0
+        if image_fixed is not None:
+            free[: len(image_fixed)] &= ~image_fixed
+        start = np.flatnonzero(free)
+        uv = kf.features.keypoints[start].astype(np.float64)
+        if kept is not None and len(kept) and len(start):
+            d2 = np.min(np.sum((uv[:, None, :] - kept.uv[None, :, :]) ** 2, axis=2), axis=1)
+            start, uv = start[d2 > c.fixed_pattern_px**2], uv[d2 > c.fixed_pattern_px**2]
+        room = max(c.flow_candidates - (len(kept) if kept is not None else 0), 0)
+        start, uv = start[:room], uv[:room]
+        fresh = Candidates(uv, np.full(len(start), kf.id, np.int64), start)
+        if kept is None:
+            return fresh
+        return Candidates(np.concatenate([kept.uv, fresh.uv]), np.concatenate([kept.kf_id, fresh.kf_id]),
+                          np.concatenate([kept.keypoint, fresh.keypoint]))
+
+    def _triangulate_candidates(self, T_world_cam: np.ndarray) -> tuple[Candidates, np.ndarray, Candidates]:
+        """Candidates this pose sees under enough parallax from their keyframe (with their world points), and the
+        rest still young enough to follow. A candidate whose keypoint got a map point meanwhile is dropped."""
+        c, cand = self.config, self._candidates
+        if cand is None or not len(cand):
+            empty = Candidates(np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64))
+            return empty, np.zeros((0, 3)), empty
+        X, good = np.zeros((len(cand), 3)), np.zeros(len(cand), bool)
+        free = np.zeros(len(cand), bool)
+        for kf_id in np.unique(cand.kf_id):
+            rows = np.flatnonzero(cand.kf_id == kf_id)
+            kf = self.map.keyframes[kf_id]
+            free[rows] = kf.point_ids[cand.keypoint[rows]] < 0
+            X[rows], good[rows] = triangulate_checked(
+                self.K, kf.T_world_cam, T_world_cam, kf.features.keypoints[cand.keypoint[rows]].astype(np.float64),
+                cand.uv[rows], c.pixel_sigma, c.flow_min_parallax_deg)
+        made = good & free
+        young = free & ~good & (cand.kf_id > len(self.map.keyframes) - c.flow_candidate_keyframes)
+        return cand.subset(np.flatnonzero(made)), X[made], cand.subset(np.flatnonzero(young))
 
     # ---- tracking --------------------------------------------------------------------------------------------
     def _lost(self, index: int, t: float, features: Features, est: FrameEstimate | None,
@@ -380,6 +446,7 @@ class Slam:
             self._init_ref = _InitReference(index, t, features) if self.mode == "mono" else None
         self.state = TrackingState.LOST
         self._velocity = None
+        self._tracks = self._candidates = None
         self._last_inliers = 0
         n_matches, n_inliers = (est.n_matches, est.n_inliers) if est is not None else (0, 0)
         return TrackingResult(t, None, TrackingState.LOST, n_matches, n_inliers, False, latency_ms=lat)
@@ -402,9 +469,14 @@ class Slam:
             lat.update(est_predicted.latency_ms)
             if est_predicted.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
                 return self._accept(index, t, features, kp_depth, est_predicted, lat, relocalised=False)
-        est = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
-                                  c.search_radius_no_motion, image_fixed=fixed, previous_inliers=self._last_inliers)
-        lat.update({k: lat.get(k, 0.0) + v for k, v in est.latency_ms.items()})
+        est = self._follow(index, features, fixed, lat)
+        if est is None or est.n_inliers < c.flow_min_share * self._last_inliers:
+            described = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
+                                            c.search_radius_no_motion, image_fixed=fixed,
+                                            previous_inliers=self._last_inliers)
+            lat.update({k: lat.get(k, 0.0) + v for k, v in described.latency_ms.items()})
+            if est is None or described.n_inliers > est.n_inliers:
+                est = described
         if est.n_inliers < c.min_tracked:
             return self._lost(index, t, features, est, lat)
         # ICP again from the features' pose (the motion model missed a turn, or put ICP in a wrong minimum). An ICP
@@ -424,6 +496,31 @@ class Slam:
         if agreeing:
             est = max(agreeing, key=lambda e: e.n_inliers)
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
+
+    def _follow(self, index: int, features: Features, fixed: np.ndarray | None,
+                lat: dict[str, float]) -> FrameEstimate | None:
+        """The pose from the last frame's map points followed by optical flow, which also moves the candidates on
+        (None without both images, after a gap in tracking, or when too few points agree)."""
+        if self._image is None or self._previous_image is None or self._tracks is None \
+                or self._last_index != index - 1:
+            return None
+        c = self.config
+        t0 = time.perf_counter()
+        cand = self._candidates if self._candidates is not None else Candidates(
+            np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        n = len(self._tracks)
+        uv, keep = follow(self._previous_image, self._image, np.concatenate([self._tracks.uv, cand.uv]),
+                          c.flow_window, c.flow_levels, c.flow_max_forward_backward_px, c.fixed_pattern_px,
+                          c.flow_image_scale)
+        moved = np.flatnonzero(keep[n:])
+        self._candidates = Candidates(uv[n:][moved], cand.kf_id[moved], cand.keypoint[moved])
+        self._followed_at = index
+        followed = PointTracks(uv[:n][keep[:n]], self._tracks.point_ids[keep[:n]])
+        lat["optical_flow"] = (time.perf_counter() - t0) * 1e3
+        est = self._tracker.track_followed(features, followed, self._ref_kf, fixed)
+        if est is not None:
+            lat.update({k: lat.get(k, 0.0) + v for k, v in est.latency_ms.items()})
+        return est
 
     def _same_pose(self, T_a: np.ndarray, T_b: np.ndarray) -> bool:
         D = invert(T_a) @ T_b
@@ -485,12 +582,16 @@ class Slam:
         self._last_T = est.T_world_cam
         self._last_inliers = est.n_inliers
         self._last_index = index
+        self._tracks = est.tracks(features)
+        if self._followed_at != index:  # posed without optical flow (depth odometry, or no image): nothing moved them
+            self._candidates = None
         t0 = time.perf_counter()
         make_kf = self._need_keyframe(index, est)
         lat["keyframe_decision"] = (time.perf_counter() - t0) * 1e3
         loop_closed = False
         if make_kf:
             loop_closed = self._insert_keyframe(index, t, features, kp_depth, est, lat)
+            self._tracks = self._keyframe_tracks(self._ref_kf)
         else:
             ref = self._ref_kf
             self._records.append(_FrameRecord(t, ref.id, invert(ref.T_world_cam) @ est.T_world_cam, ref.local_scale))
@@ -514,15 +615,43 @@ class Slam:
                          est: FrameEstimate, lat: dict[str, float]) -> bool:
         """Make the frame a keyframe, run local mapping and loop closure on it; True if a loop was closed."""
         t0 = time.perf_counter()
+        keypoints, point_ids, image_fixed = est.keypoints, est.point_ids, est.image_fixed
+        followed = est.followed if est.followed is not None else PointTracks(np.zeros((0, 2)), np.zeros(0, np.int64))
+        made, X, young = self._triangulate_candidates(est.T_world_cam)
+        n_detected, n_followed, n_made = len(features), len(followed), len(made)
+        if n_followed or n_made:
+            # what optical flow followed becomes keypoints of the keyframe (with the map point's or the first
+            # keypoint's descriptor), so the keyframe observes it: bundle adjustment and culling see it
+            made_descriptors = [self.map.keyframes[k].features.descriptors[i] for k, i in zip(made.kf_id, made.keypoint)]
+            features = features.appended(
+                np.concatenate([followed.uv, made.uv]),
+                np.concatenate([self.map.points.descriptor[followed.point_ids],
+                                np.array(made_descriptors).reshape(n_made, features.dim)]))
+            keypoints = np.concatenate([keypoints, n_detected + np.arange(n_followed)])
+            point_ids = np.concatenate([point_ids, followed.point_ids])
+            m = n_followed + n_made
+            if kp_depth is not None:
+                kp_depth = np.concatenate([kp_depth, np.zeros(m, kp_depth.dtype)])
+            if image_fixed is not None:
+                image_fixed = np.concatenate([image_fixed, np.zeros(m, bool)])
         kf = self.map.add_keyframe(index, t, est.T_world_cam, features, kp_depth, pose_from_depth=est.from_depth)
-        self.map.add_observations(kf, est.keypoints, est.point_ids)
+        self.map.add_observations(kf, keypoints, point_ids)
+        for kf_id in np.unique(made.kf_id):  # triangulated candidates: a point seen by its first keyframe and this
+            rows = np.flatnonzero(made.kf_id == kf_id)
+            ids = self.map.add_points(self.map.keyframes[kf_id], made.keypoint[rows], X[rows])
+            self.map.add_observations(kf, n_detected + n_followed + rows, ids)
         if kp_depth is not None:  # image-fixed keypoints that were outvoted would only give the map more of them
             new = np.flatnonzero((kf.point_ids < 0) & (kp_depth > 0)
-                                 & (True if est.image_fixed is None else ~est.image_fixed))
+                                 & (True if image_fixed is None else ~image_fixed))
             X = transform(kf.T_world_cam, backproject(self.K, features.keypoints[new].astype(np.float64),
                                                       kp_depth[new]))
             self.map.add_points(kf, new, X)
-        lat.update({f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf).items()})
+        # with optical flow the new points come from followed candidates: descriptor matches along epipolar lines
+        # on dark frames are mostly look-alikes, and those that pass the parallax test lie too near
+        flow = self._image is not None
+        lat.update({f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf, epipolar=not flow).items()})
+        if flow:
+            self._candidates = self._new_candidates(kf, young, image_fixed)
         self._add_to_database(kf)
         self._ref_kf = kf
         self._last_kf_index = index

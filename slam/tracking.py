@@ -24,6 +24,7 @@ from slam.geometry import invert
 from slam.local_mapping import visible_mask
 from slam.map import Keyframe, Map
 from slam.matcher import Matcher
+from slam.optical_flow import PointTracks
 from slam.pose_refinement import CHI2_2D, pnp_ransac, refine_pose, reprojection_chi2
 
 
@@ -36,10 +37,20 @@ class FrameEstimate:
     latency_ms: dict[str, float] = field(default_factory=dict)
     image_fixed: np.ndarray | None = None  # per keypoint, when the image-fixed matches were outvoted: which they were
     from_depth: bool = False  # the pose came from depth odometry, the features only found their map points
+    followed: PointTracks | None = None  # map points optical flow followed here that no keypoint matched (inliers)
 
     @property
     def n_inliers(self) -> int:
-        return len(self.keypoints)
+        """Map points that support the pose: matched to a keypoint, or followed by optical flow."""
+        return len(self.keypoints) + (len(self.followed) if self.followed is not None else 0)
+
+    def tracks(self, features: Features) -> PointTracks:
+        """Where this frame saw its map points, for optical flow to follow them into the next frame."""
+        seen = PointTracks(features.keypoints[self.keypoints].astype(np.float64), self.point_ids)
+        if self.followed is None:
+            return seen
+        return PointTracks(np.concatenate([seen.uv, self.followed.uv]),
+                           np.concatenate([seen.point_ids, self.followed.point_ids]))
 
 
 def image_fixed_keypoints(previous: Features, current: Features, matcher: Matcher, px: float) -> np.ndarray:
@@ -151,6 +162,41 @@ class Tracker:
         P.n_found[pt[inl]] += 1
         lat["search_local_map"] = (time.perf_counter() - t4) * 1e3
         return FrameEstimate(T, kp[inl], pt[inl], len(kp), lat, image_fixed=image_fixed if fixed else None)
+
+    def track_followed(self, features: Features, followed: PointTracks, ref: Keyframe,
+                       image_fixed: np.ndarray | None = None) -> FrameEstimate | None:
+        """Pose from map points optical flow followed from the last frame (PnP RANSAC, motion-only BA), then the
+        local map's keypoints matched from that pose and the pose refined on both; None when the followed points
+        agree on fewer than `min_tracked`. A point a keypoint matched counts as that keypoint's (so a keyframe
+        observes it); image-fixed keypoints take no part."""
+        c, P = self.config, self.map.points
+        t0 = time.perf_counter()
+        followed = followed.subset(np.flatnonzero(P.alive[followed.point_ids]))
+        X = P.position[followed.point_ids]
+        T, inliers = pnp_ransac(self.K, X, followed.uv, c.pnp_reprojection_px, c.pnp_iterations)
+        if T is None or inliers.sum() < c.min_tracked:
+            return None
+        consensus = np.flatnonzero(inliers)
+        T, inl = refine_pose(self.K, T, X[consensus], followed.uv[consensus], c.pixel_sigma)
+        followed = followed.subset(consensus[inl])
+        t1 = time.perf_counter()
+        pids = self.local_map(ref)
+        among = None if image_fixed is None else np.flatnonzero(~image_fixed)
+        kp, pt, visible = self._search(features, T, pids, c.refine_radius, among=among)
+        chi2, z = reprojection_chi2(self.K, invert(T), P.position[pt], features.keypoints[kp].astype(np.float64),
+                                    c.pixel_sigma)
+        agree = (chi2 < CHI2_2D) & (z > 0)  # only keypoints the followed pose explains join its refinement
+        kp, pt = kp[agree], pt[agree]
+        followed = followed.subset(np.flatnonzero(~np.isin(followed.point_ids, pt)))
+        n = len(followed)
+        T, inl = refine_pose(self.K, T, np.concatenate([P.position[followed.point_ids], P.position[pt]]),
+                             np.concatenate([followed.uv, features.keypoints[kp].astype(np.float64)]), c.pixel_sigma)
+        followed, kp, pt = followed.subset(np.flatnonzero(inl[:n])), kp[inl[n:]], pt[inl[n:]]
+        P.n_visible[visible] += 1
+        P.n_found[pt] += 1
+        P.n_found[followed.point_ids] += 1
+        lat = {"pnp": (t1 - t0) * 1e3, "search_local_map": (time.perf_counter() - t1) * 1e3}
+        return FrameEstimate(T, kp, pt, len(kp) + len(consensus), lat, image_fixed=image_fixed, followed=followed)
 
     def associate(self, features: Features, T_world_cam: np.ndarray, ref: Keyframe,
                   image_fixed: np.ndarray | None = None) -> FrameEstimate:

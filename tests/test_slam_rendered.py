@@ -2,7 +2,9 @@
 
 The simulator's clean target (no dots, no noise) is the upper bound of what any denoiser can hand the tracker, so
 monocular initialisation and tracking through the first corner must work on it, and RGB-D with the rendered depth.
-Thresholds tuned on ideal synthetic features alone gave DNI here (few keypoints, fast turns, forward motion).
+Thresholds tuned on ideal synthetic features alone gave DNI here (few keypoints, fast turns, forward motion). On the
+same frames lit by the projector alone (low light) and denoised by the shipped CLEAR-IR, monocular tracking needs
+the images themselves (optical flow) as well as the descriptors.
 """
 import numpy as np
 import pytest
@@ -34,15 +36,16 @@ def rendered():
     rig = d455_rig(0.5)
     renderer = Renderer(scene, rig, lighting_preset("ll"), device_seed=0)
     extractor = make_extractor("orb", top_k=1000)
-    frames = []
+    frames, dark = [], []
     for i, pose in enumerate(gt.poses):
         sim = renderer.render(pose, frame_seed=i)
         frames.append((extractor.extract(sim.clean), sim.depth))
-    return rig.ir1, gt, frames
+        dark.append(sim.ir)
+    return rig.ir1, gt, frames, dark
 
 
 def run(rendered, mode):
-    camera, gt, frames = rendered
+    camera, gt, frames, _ = rendered
     slam = Slam(camera, mode, SlamConfig(loop_closure=False))
     results = [slam.process(t, features, depth if mode == "rgbd" else None)
                for t, (features, depth) in zip(gt.t, frames)]
@@ -66,3 +69,41 @@ def test_rgbd_initialises_on_the_first_frame_and_tracks_every_frame(rendered):
     assert slam.stats.n_keyframes > N_FRAMES // 10 + 1  # keyframes as the view changes, not only every 10 frames
     rigid = ate(gt, slam.trajectory(), "se3")
     assert rigid.stats.rmse < 0.01 * path_length(gt)
+
+
+@pytest.fixture(scope="module")
+def denoised(rendered):
+    from denoise.registry import make_denoiser
+
+    camera, gt, _, dark = rendered
+    denoiser, extractor = make_denoiser("clear-ir"), make_extractor("orb", top_k=1000)
+    images = [denoiser(ir) for ir in dark]
+    return camera, gt, [(extractor.extract(im), im) for im in images]
+
+
+def step_scale(gt, traj) -> np.ndarray:
+    """Per tracked step: estimated length over true length (constant when the map keeps its scale)."""
+    idx = np.searchsorted(gt.t, traj.t)
+    est = np.linalg.norm(np.diff(traj.poses[:, :3, 3], axis=0), axis=1)
+    true = np.linalg.norm(np.diff(gt.poses[idx, :3, 3], axis=0), axis=1)
+    return est / np.maximum(true, 1e-9)
+
+
+def test_monocular_on_denoised_dark_frames_tracks_with_optical_flow_and_keeps_its_scale(denoised):
+    camera, gt, frames = denoised
+    runs = {}
+    for with_images in (True, False):
+        slam = Slam(camera, "mono", SlamConfig(loop_closure=False))
+        results = [slam.process(t, features, None, image if with_images else None)
+                   for t, (features, image) in zip(gt.t, frames)]
+        runs[with_images] = (np.mean([r.state is TrackingState.OK for r in results]), slam.trajectory())
+    (tracked_flow, traj), (tracked_descriptors, traj_descriptors) = runs[True], runs[False]
+    assert tracked_flow >= 0.6 and tracked_flow > tracked_descriptors + 0.1
+
+    def shrink(trajectory):  # step scale over the last third against the first: 1 for a map that keeps its scale
+        scale = step_scale(gt, trajectory)
+        third = len(scale) // 3
+        return np.median(scale[-third:]) / np.median(scale[:third])
+
+    # descriptors alone pull the map onto the camera (to 0.07 of its first scale here); the flow keeps far more
+    assert shrink(traj) > 0.25 and shrink(traj) > 2 * shrink(traj_descriptors)
