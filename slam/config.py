@@ -27,11 +27,11 @@ class SlamConfig:
     # optical flow (slam/optical_flow.py): the last frame's map points followed into this one
     optical_flow: bool = True
     flow_image_scale: float = 0.5  # the images are followed at this scale (faster, and a wider window)
-    flow_window: int = 31  # px, Lucas-Kanade window at that scale
+    flow_window: int = 21  # px, Lucas-Kanade window at that scale (42 px of the tracked image)
     flow_levels: int = 2  # pyramid levels above it
     flow_max_forward_backward_px: float = 1.0
     flow_min_share: float = 0.5  # the followed pose stands if it keeps this share of the last frame's inliers
-    flow_candidates: int = 300  # keypoints without a map point a keyframe starts following
+    flow_candidates: int = 150  # keypoints without a map point followed at most (the strongest of each keyframe)
     flow_candidate_keyframes: int = 5  # a candidate not triangulated within this many keyframes is dropped
     flow_min_parallax_deg: float = 1.0
 

@@ -4,9 +4,9 @@ matches to triangulate them from once a later keyframe sees them under enough pa
 
 On denoised dark IR the scene lives in a few grey levels, and ORB's binary tests on such low-contrast patches are
 mostly noise: between consecutive CLEAR-IR frames of quick-bench SQ1 ELL a third of the descriptor matches are true
-(43 of 118, median), while Lucas-Kanade on the frame at half size over a 31 px window (62 px of the frame), which
+(43 of 118, median), while Lucas-Kanade on the frame at half size over a 21 px window (42 px of the frame), which
 integrates the gradients of the whole window, follows its 300 strongest keypoints to within 3 px of their true
-position 79 times of 122 (median; 129 of 157 on SQ1 LL), in 6 ms. Points
+position 73 times of 110 (median; 107 of 150 on SQ1 LL), in 4 ms. Points
 triangulated from descriptor matches along epipolar lines on such frames were mostly wrong, and wrong ones that pass
 the parallax test lie too near: each keyframe's new points pulled the monocular map in, and the next poses moved
 less, until the map had shrunk fifty-fold within ten keyframes. Tracks that keep their pixel (< fixed_pattern_px)
