@@ -24,7 +24,8 @@ class SlamConfig:
     fixed_pattern_px: float = 2.0
     fixed_pattern_share: float = 0.3  # still share of the PnP inliers above which the moved matches are tried alone
     fixed_pattern_min_inliers: int = 20  # PnP inliers the moved matches need to outvote the still ones
-    # optical flow (slam/optical_flow.py): the last frame's map points followed into this one
+    # optical flow (slam/optical_flow.py), monocular: the last frame's map points followed into this one (in RGB-D
+    # the depth poses the frame, and the flow there measured worse: nine ELL runs' median 0.5 -> 3.3 % of path)
     optical_flow: bool = True
     flow_image_scale: float = 0.5  # the images are followed at this scale (faster, and a wider window)
     flow_window: int = 21  # px, Lucas-Kanade window at that scale (42 px of the tracked image)

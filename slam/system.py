@@ -1,8 +1,12 @@
 """The SLAM system: initialisation, tracking, keyframes, local mapping, loop closure, in one synchronous loop.
 
-`Slam.process(t, features, depth)` runs the tracker on one frame and, when it makes a keyframe, local mapping and
-loop closure right away (single thread, bounded work). Ordinary frames are stored relative to their reference
+`Slam.process(t, features, depth, image)` runs the tracker on one frame and, when it makes a keyframe, local mapping
+and loop closure right away (single thread, bounded work). Ordinary frames are stored relative to their reference
 keyframe, so every pose follows the keyframes when bundle adjustment or a loop closure moves them.
+
+In monocular mode with the image, optical flow follows the last frame's map points into this one first (their PnP
+pose stands if it keeps half the last frame's inliers), and a keyframe's keypoints without a map point are followed
+until a later keyframe sees them under enough parallax, which makes the new map points (slam/optical_flow.py).
 
 In RGB-D mode a frame is first posed by depth odometry (ICP against the frame before, from the motion model), which
 the projector keeps working in the dark; the features then only find their map points, and the pose stands if they
@@ -120,11 +124,11 @@ class Slam:
     def process(self, t: float, features: Features, depth: np.ndarray | None = None,
                 image: np.ndarray | None = None) -> TrackingResult:
         """Track one frame. In 'rgbd' mode `depth` is H×W uint16 aligned to IR1 (None: no depth this frame).
-        `image`: the H×W uint8 image the features came from; with it, optical flow follows the map points from the
-        frame before (None: descriptors only)."""
+        `image`: the H×W uint8 image the features came from; with it, monocular tracking also follows the map points
+        from the frame before by optical flow (None: descriptors only)."""
         self._check_input(features, depth, image)
         c = self.config
-        if c.optical_flow and image is not None:
+        if c.optical_flow and image is not None and self.mode == "mono":  # RGB-D: the depth poses the frame
             self._image = image if c.flow_image_scale == 1 else cv2.resize(
                 image, None, fx=c.flow_image_scale, fy=c.flow_image_scale, interpolation=cv2.INTER_AREA)
         if self.map is None:
