@@ -35,6 +35,10 @@ class SlamConfig:
     flow_candidates: int = 150  # keypoints without a map point followed at most (the strongest of each keyframe)
     flow_candidate_keyframes: int = 5  # a candidate not triangulated within this many keyframes is dropped
     flow_min_parallax_deg: float = 1.0
+    flow_descriptor_share: float = 0.2  # a flow-posed keyframe triangulates descriptor matches too while the
+    # descriptors also match at least this share of the flow-posed frames' points (a running mean: clean frames ~0.34,
+    # denoised dark ones ~0.0), else it triangulates the followed candidates only
+    flow_descriptor_smoothing: float = 0.3  # weight of the newest frame in that running mean
 
     # keyframe decision
     keyframe_tracked_ratio: float = 0.8  # new keyframe when tracked points drop below this share of the reference's

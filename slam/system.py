@@ -4,9 +4,11 @@
 and loop closure right away (single thread, bounded work). Ordinary frames are stored relative to their reference
 keyframe, so every pose follows the keyframes when bundle adjustment or a loop closure moves them.
 
-In monocular mode with the image, optical flow follows the last frame's map points into this one first (their PnP
-pose stands if it keeps half the last frame's inliers), and a keyframe's keypoints without a map point are followed
-until a later keyframe sees them under enough parallax, which makes the new map points (slam/optical_flow.py).
+In monocular mode with the image, optical flow first follows the last frame's map points into this one (their pose
+stands if it keeps half the last frame's inliers, else the descriptor tracker runs and the pose more points support
+wins); a keyframe's keypoints without a map point are followed until a later keyframe sees them under enough
+parallax, and those pairs make the new points of a flow-posed keyframe where the descriptors confirm few of its
+points (slam/optical_flow.py).
 
 In RGB-D mode a frame is first posed by depth odometry (ICP against the frame before, from the motion model), which
 the projector keeps working in the dark; the features then only find their map points, and the pose stands if they
@@ -113,6 +115,7 @@ class Slam:
         self._tracks: PointTracks | None = None  # where the last tracked frame saw its map points
         self._candidates: Candidates | None = None  # keyframe keypoints without a point, followed to triangulate
         self._followed_at = -1  # the frame optical flow last moved the candidates to
+        self._descriptor_share = 0.0  # running share of the flow-posed frames' points the descriptors also matched
         self._anchor: _LossAnchor | None = None
         self._depth_pyramid: DepthPyramid | None = None  # of the frame before (RGB-D)
         self._pyramid: DepthPyramid | None = None  # of this frame
@@ -419,9 +422,11 @@ class Slam:
         return Candidates(np.concatenate([kept.uv, fresh.uv]), np.concatenate([kept.kf_id, fresh.kf_id]),
                           np.concatenate([kept.keypoint, fresh.keypoint]))
 
-    def _triangulate_candidates(self, T_world_cam: np.ndarray) -> tuple[Candidates, np.ndarray, Candidates]:
-        """Candidates this pose sees under enough parallax from their keyframe (with their world points), and the
-        rest still young enough to follow. A candidate whose keypoint got a map point meanwhile is dropped."""
+    def _triangulate_candidates(self, T_world_cam: np.ndarray, triangulate: bool,
+                                ) -> tuple[Candidates, np.ndarray, Candidates]:
+        """Candidates this pose sees under enough parallax from their keyframe (with their world points; none unless
+        `triangulate`), and the rest still young enough to follow. A candidate whose keypoint got a map point
+        meanwhile is dropped."""
         c, cand = self.config, self._candidates
         if cand is None or not len(cand):
             empty = Candidates(np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64))
@@ -435,8 +440,8 @@ class Slam:
             X[rows], good[rows] = triangulate_checked(
                 self.K, kf.T_world_cam, T_world_cam, kf.features.keypoints[cand.keypoint[rows]].astype(np.float64),
                 cand.uv[rows], c.pixel_sigma, c.flow_min_parallax_deg)
-        made = good & free
-        young = free & ~good & (cand.kf_id > len(self.map.keyframes) - c.flow_candidate_keyframes)
+        made = good & free & triangulate
+        young = free & ~made & (cand.kf_id > len(self.map.keyframes) - c.flow_candidate_keyframes)
         return cand.subset(np.flatnonzero(made)), X[made], cand.subset(np.flatnonzero(young))
 
     # ---- tracking --------------------------------------------------------------------------------------------
@@ -474,8 +479,8 @@ class Slam:
             if est_predicted.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
                 return self._accept(index, t, features, kp_depth, est_predicted, lat, relocalised=False)
         est = self._follow(index, features, fixed, lat)
-        if est is None or est.n_inliers < c.flow_min_share * self._last_inliers:
-            described = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
+        if est is None or est.n_inliers < c.flow_min_share * self._last_inliers:  # descriptors alone, as without
+            described = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else  # images
                                             c.search_radius_no_motion, image_fixed=fixed,
                                             previous_inliers=self._last_inliers)
             lat.update({k: lat.get(k, 0.0) + v for k, v in described.latency_ms.items()})
@@ -587,6 +592,9 @@ class Slam:
         self._last_inliers = est.n_inliers
         self._last_index = index
         self._tracks = est.tracks(features)
+        if est.followed is not None and est.n_inliers:
+            a = self.config.flow_descriptor_smoothing
+            self._descriptor_share += a * (len(est.keypoints) / est.n_inliers - self._descriptor_share)
         if self._followed_at != index:  # posed without optical flow (depth odometry, or no image): nothing moved them
             self._candidates = None
         t0 = time.perf_counter()
@@ -621,7 +629,12 @@ class Slam:
         t0 = time.perf_counter()
         keypoints, point_ids, image_fixed = est.keypoints, est.point_ids, est.image_fixed
         followed = est.followed if est.followed is not None else PointTracks(np.zeros((0, 2)), np.zeros(0, np.int64))
-        made, X, young = self._triangulate_candidates(est.T_world_cam)
+        # on a keyframe the flow posed where the descriptors confirm few of the followed points (dark frames), new
+        # points come from the followed candidates only: descriptor matches along epipolar lines there are mostly
+        # look-alikes, and those that pass the parallax test lie too near, which shrank the monocular map
+        flow_posed = est.followed is not None
+        epipolar = not flow_posed or self._descriptor_share >= self.config.flow_descriptor_share
+        made, X, young = self._triangulate_candidates(est.T_world_cam, flow_posed)
         n_detected, n_followed, n_made = len(features), len(followed), len(made)
         if n_followed or n_made:
             # what optical flow followed becomes keypoints of the keyframe (with the map point's or the first
@@ -650,11 +663,8 @@ class Slam:
             X = transform(kf.T_world_cam, backproject(self.K, features.keypoints[new].astype(np.float64),
                                                       kp_depth[new]))
             self.map.add_points(kf, new, X)
-        # with optical flow the new points come from followed candidates: descriptor matches along epipolar lines
-        # on dark frames are mostly look-alikes, and those that pass the parallax test lie too near
-        flow = self._image is not None
-        lat.update({f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf, epipolar=not flow).items()})
-        if flow:
+        lat.update({f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf, epipolar=epipolar).items()})
+        if self._image is not None:
             self._candidates = self._new_candidates(kf, young, image_fixed)
         self._add_to_database(kf)
         self._ref_kf = kf

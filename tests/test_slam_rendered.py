@@ -89,21 +89,33 @@ def step_scale(gt, traj) -> np.ndarray:
     return est / np.maximum(true, 1e-9)
 
 
-def test_monocular_on_denoised_dark_frames_tracks_with_optical_flow_and_keeps_its_scale(denoised):
+def shrink(gt, trajectory) -> float:
+    """Step scale over the last third of the tracked steps against the first third's: 1 for a map that keeps its
+    scale."""
+    scale = step_scale(gt, trajectory)
+    third = len(scale) // 3
+    return float(np.median(scale[-third:]) / np.median(scale[:third]))
+
+
+def run_dark(denoised, with_images: bool, **config):
     camera, gt, frames = denoised
-    runs = {}
-    for with_images in (True, False):
-        slam = Slam(camera, "mono", SlamConfig(loop_closure=False))
-        results = [slam.process(t, features, None, image if with_images else None)
-                   for t, (features, image) in zip(gt.t, frames)]
-        runs[with_images] = (np.mean([r.state is TrackingState.OK for r in results]), slam.trajectory())
-    (tracked_flow, traj), (tracked_descriptors, traj_descriptors) = runs[True], runs[False]
-    assert tracked_flow >= 0.6 and tracked_flow > tracked_descriptors + 0.1
+    slam = Slam(camera, "mono", SlamConfig(loop_closure=False, **config))
+    results = [slam.process(t, features, None, image if with_images else None)
+               for t, (features, image) in zip(gt.t, frames)]
+    return np.mean([r.state is TrackingState.OK for r in results]), slam.trajectory()
 
-    def shrink(trajectory):  # step scale over the last third against the first: 1 for a map that keeps its scale
-        scale = step_scale(gt, trajectory)
-        third = len(scale) // 3
-        return np.median(scale[-third:]) / np.median(scale[:third])
 
-    # descriptors alone pull the map onto the camera (to 0.07 of its first scale here); the flow keeps far more
-    assert shrink(traj) > 0.25 and shrink(traj) > 2 * shrink(traj_descriptors)
+def test_monocular_on_denoised_dark_frames_tracks_more_with_optical_flow(denoised):
+    tracked_flow, _ = run_dark(denoised, True)
+    tracked_descriptors, _ = run_dark(denoised, False)
+    assert tracked_flow >= 0.65 and tracked_flow > tracked_descriptors + 0.1
+
+
+def test_points_made_from_followed_candidates_keep_the_monocular_scale(denoised):
+    gt = denoised[1]
+    # new points from the followed candidates only (the rule for frames whose descriptors confirm few followed
+    # points) against descriptor matches along epipolar lines, whose look-alikes that pass the parallax test lie too
+    # near: the map shrinks onto the camera (to 0.07 of its first scale here)
+    _, followed = run_dark(denoised, True, flow_descriptor_share=2.0)
+    _, described = run_dark(denoised, False)
+    assert shrink(gt, followed) > 0.5 and shrink(gt, described) < 0.5 * shrink(gt, followed)
