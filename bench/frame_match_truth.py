@@ -5,8 +5,10 @@ the simulator's clean target for clean-oracle) goes through the extractor and th
 correct when frame i's keypoint, moved into frame i + gap with the depth stream and the ground-truth poses, lands
 within 3 px of its partner (at the scale the keypoints were found; frontend.evaluation's depth transfer, which
 also drops points hidden in the other view), and image-fixed when it is wrong and kept its
-pixel (< 2 px): the projector's pattern rides with the camera. Medians over pairs, as a Markdown table. Run:
-    python -m bench.frame_match_truth SEQ_DIR [SEQ_DIR ...] [--frontends clear-ir clean-oracle] [--gaps 1 3]
+pixel (< 2 px): the projector's pattern rides with the camera. With --flow, frame i's strongest keypoints are also
+followed into frame i + gap by the SLAM's optical flow (slam/optical_flow.py, its default settings) and scored the
+same way. Medians over pairs, as a Markdown table. Run:
+    python -m bench.frame_match_truth SEQ_DIR [SEQ_DIR ...] [--frontends clear-ir clean-oracle] [--gaps 1 3] [--flow]
 """
 from __future__ import annotations
 
@@ -20,12 +22,15 @@ from datasets.bag_reader import open_recording
 from datasets.sim.truth import TruthReader
 from denoise.registry import make_denoiser
 from frontend.evaluation import CORRECT_PX, correct_matches, depth_transfers
-from frontend.matching import match_features
+from frontend.matching import Matches, match_features
 from frontend.registry import make_extractor
+from slam.config import SlamConfig
 from slam.frontends import FRONTENDS
+from slam.optical_flow import follow
 from slam.pipeline import ORACLE_FRONTEND
 
 FIXED_PX = 2.0
+FLOW_KEYPOINTS = 300
 
 
 def frame_images(seq: Path, frontend: str, scale: float | None):
@@ -48,8 +53,23 @@ def frame_images(seq: Path, frontend: str, scale: float | None):
     return out, cam, gt
 
 
-def pair_counts(frames, cam, gt, gap: int, extractor) -> np.ndarray:
-    """Per pair: keypoints, matches, correct, image-fixed wrong ones."""
+def followed_counts(image_a: np.ndarray, image_b: np.ndarray, keypoints: np.ndarray, a_to_b, scale: float,
+                    ) -> tuple[int, int]:
+    """(followed, correct) of the strongest keypoints of image a followed into image b by the SLAM's optical flow."""
+    c = SlamConfig()
+    shrink = lambda im: cv2.resize(im, None, fx=c.flow_image_scale, fy=c.flow_image_scale,  # noqa: E731
+                                   interpolation=cv2.INTER_AREA)
+    uv = keypoints[:FLOW_KEYPOINTS].astype(np.float64)
+    moved, keep = follow(shrink(image_a), shrink(image_b), uv, c.flow_window, c.flow_levels,
+                         c.flow_max_forward_backward_px, c.fixed_pattern_px, c.flow_image_scale)
+    idx = np.flatnonzero(keep)
+    same = Matches(np.arange(len(idx)), np.arange(len(idx)), np.zeros(len(idx)))
+    correct = correct_matches(uv[idx] / scale, moved[idx] / scale, same, a_to_b, CORRECT_PX / scale)
+    return len(idx), int(correct.sum())
+
+
+def pair_counts(frames, cam, gt, gap: int, extractor, flow: bool = False) -> np.ndarray:
+    """Per pair: keypoints, matches, correct, image-fixed wrong ones; with `flow` also followed and correct."""
     poses = [gt.poses[np.argmin(np.abs(gt.t - t))] for t, _, _ in frames]
     feats = [extractor.extract(image) for _, image, _ in frames]
     rows = []
@@ -61,7 +81,10 @@ def pair_counts(frames, cam, gt, gap: int, extractor) -> np.ndarray:
         i_to_j, _ = depth_transfers(cam, frames[i][2], frames[j][2], poses[i], poses[j])
         correct = correct_matches(k0, k1, m, i_to_j, CORRECT_PX / s)  # 3 px at the scale they were found
         fixed = np.linalg.norm(k1[m.index1] - k0[m.index0], axis=1) * s < FIXED_PX
-        rows.append((len(feats[i]), len(m), correct.sum(), (fixed & ~correct).sum()))
+        row = (len(feats[i]), len(m), correct.sum(), (fixed & ~correct).sum())
+        if flow:
+            row += followed_counts(frames[i][1], frames[j][1], feats[i].keypoints, i_to_j, s)
+        rows.append(row)
     return np.array(rows)
 
 
@@ -72,15 +95,18 @@ def main() -> None:
     p.add_argument("--resize", type=float, default=None, help="image scale (default: each frontend's own)")
     p.add_argument("--gaps", nargs="+", type=int, default=[1, 3])
     p.add_argument("--features", default="orb")
+    p.add_argument("--flow", action="store_true",
+                   help=f"also follow the {FLOW_KEYPOINTS} strongest keypoints by the SLAM's optical flow")
     args = p.parse_args()
     extractor = make_extractor(args.features)
-    print("| sequence | frontend | gap | keypoints | matches | correct | wrong, image-fixed |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    flow_columns = " followed | followed correct |" if args.flow else ""
+    print("| sequence | frontend | gap | keypoints | matches | correct | wrong, image-fixed |" + flow_columns)
+    print("| --- | --- | --- | --- | --- | --- | --- |" + " --- | --- |" * args.flow)
     for seq in args.sequences:
         for frontend in args.frontends:
             frames, cam, gt = frame_images(seq, frontend, args.resize)
             for gap in args.gaps:
-                med = np.median(pair_counts(frames, cam, gt, gap, extractor), axis=0)
+                med = np.median(pair_counts(frames, cam, gt, gap, extractor, args.flow), axis=0)
                 print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(f"{v:.0f}" for v in med) + " |")
 
 

@@ -32,3 +32,22 @@ def test_a_sideways_step_over_a_wall_is_correct_and_a_painted_pattern_is_image_f
     (_, _, still_correct, _), = pair_counts(frames, cam, Trajectory(gt.t, np.stack([np.eye(4)] * 2)), 1,
                                            make_extractor("orb"))
     assert still_correct <= fixed + 5 and still_correct < 0.3 * correct
+
+
+def test_the_flow_follows_the_wall_and_drops_the_pattern_that_kept_its_pixel():
+    cam, z, shift = D455_IR_640, 2.0, 20
+    rng = np.random.default_rng(1)
+    wall = cv2.GaussianBlur(rng.uniform(0, 255, (cam.height, cam.width + shift)).astype(np.float32), (0, 0), 4.0)
+    wall = cv2.normalize(wall, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    images = [wall[:, :cam.width].copy(), wall[:, shift:].copy()]
+    depth = np.full((cam.height, cam.width), z)
+    poses = np.stack([np.eye(4), np.eye(4)])
+    poses[1, 0, 3] = shift * z / cam.fx
+    frames = [(0.0, images[0], depth), (0.1, images[1], depth)]
+    row, = pair_counts(frames, cam, Trajectory(np.array([0.0, 0.1]), poses), 1, make_extractor("orb"), flow=True)
+    followed, correct = row[4], row[5]
+    assert followed > 100 and correct > 0.9 * followed
+    still = [(0.0, images[0], depth), (0.1, images[0].copy(), depth)]
+    row, = pair_counts(still, cam, Trajectory(np.array([0.0, 0.1]), np.stack([np.eye(4)] * 2)), 1,
+                       make_extractor("orb"), flow=True)
+    assert row[4] == 0  # nothing moved: every track kept its pixel and is dropped
