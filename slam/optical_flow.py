@@ -33,6 +33,10 @@ class PointTracks:
     def subset(self, index: np.ndarray) -> PointTracks:
         return PointTracks(self.uv[index], self.point_ids[index])
 
+    @staticmethod
+    def empty() -> PointTracks:
+        return PointTracks(np.zeros((0, 2)), np.zeros(0, np.int64))
+
 
 @dataclass(frozen=True)
 class Candidates:
@@ -48,6 +52,10 @@ class Candidates:
 
     def subset(self, index: np.ndarray) -> Candidates:
         return Candidates(self.uv[index], self.kf_id[index], self.keypoint[index])
+
+    @staticmethod
+    def empty() -> Candidates:
+        return Candidates(np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64))
 
 
 def follow(previous: np.ndarray, current: np.ndarray, uv: np.ndarray, window: int, levels: int,

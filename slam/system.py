@@ -429,8 +429,7 @@ class Slam:
         meanwhile is dropped."""
         c, cand = self.config, self._candidates
         if cand is None or not len(cand):
-            empty = Candidates(np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64))
-            return empty, np.zeros((0, 3)), empty
+            return Candidates.empty(), np.zeros((0, 3)), Candidates.empty()
         X, good = np.zeros((len(cand), 3)), np.zeros(len(cand), bool)
         free = np.zeros(len(cand), bool)
         for kf_id in np.unique(cand.kf_id):
@@ -479,8 +478,8 @@ class Slam:
             if est_predicted.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
                 return self._accept(index, t, features, kp_depth, est_predicted, lat, relocalised=False)
         est = self._follow(index, features, fixed, lat)
-        if est is None or est.n_inliers < c.flow_min_share * self._last_inliers:  # descriptors alone, as without
-            described = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else  # images
+        if est is None or est.n_inliers < c.flow_min_share * self._last_inliers:  # the descriptors, as without images
+            described = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
                                             c.search_radius_no_motion, image_fixed=fixed,
                                             previous_inliers=self._last_inliers)
             lat.update({k: lat.get(k, 0.0) + v for k, v in described.latency_ms.items()})
@@ -515,8 +514,7 @@ class Slam:
             return None
         c = self.config
         t0 = time.perf_counter()
-        cand = self._candidates if self._candidates is not None else Candidates(
-            np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        cand = self._candidates if self._candidates is not None else Candidates.empty()
         n = len(self._tracks)
         uv, keep = follow(self._previous_image, self._image, np.concatenate([self._tracks.uv, cand.uv]),
                           c.flow_window, c.flow_levels, c.flow_max_forward_backward_px, c.fixed_pattern_px,
@@ -628,7 +626,7 @@ class Slam:
         """Make the frame a keyframe, run local mapping and loop closure on it; True if a loop was closed."""
         t0 = time.perf_counter()
         keypoints, point_ids, image_fixed = est.keypoints, est.point_ids, est.image_fixed
-        followed = est.followed if est.followed is not None else PointTracks(np.zeros((0, 2)), np.zeros(0, np.int64))
+        followed = est.followed if est.followed is not None else PointTracks.empty()
         # on a keyframe the flow posed where the descriptors confirm few of the followed points (dark frames), new
         # points come from the followed candidates only: descriptor matches along epipolar lines there are mostly
         # look-alikes, and those that pass the parallax test lie too near, which shrank the monocular map

@@ -268,6 +268,10 @@ def test_user_errors_are_input_errors(world, vocabulary):
         Slam(CAM, "mono").process(0.0, small)
     with pytest.raises(InputError, match="depth image"):
         Slam(CAM, "rgbd").process(0.0, frame.features, np.zeros((240, 320), np.uint16))
+    with pytest.raises(InputError, match="the image is"):  # the image optical flow follows must be the features'
+        Slam(CAM, "mono").process(0.0, frame.features, None, np.zeros((240, 320), np.uint8))
+    with pytest.raises(InputError, match="the image is"):
+        Slam(CAM, "mono").process(0.0, frame.features, None, np.zeros((CAM.height, CAM.width), np.float32))
     binary = dataclasses.replace(vocabulary, binary=True, descriptor_dim=32)
     with pytest.raises(InputError, match="vocabulary"):
         Slam(CAM, "mono", vocabulary=binary).process(0.0, frame.features)
