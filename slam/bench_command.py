@@ -5,7 +5,8 @@ DIR/sequences/ (or --sequences) and reused while its recorded `slam sim` options
 it through slam.pipeline.run_recording, the same code as `slam run`, into DIR/runs/SEQUENCE/RUN/. Seed k renders the
 sequence with `slam sim --seed k`, which draws the device's dot pattern, the frame noise and the chassis vibration;
 the path, scene and lighting stay. Besides the frontend rows, the ablation frontend (clear-ir) runs SQ2 again with
---no-loop and SQ1 again in RGB-D. A frontend whose weights are missing is listed as skipped with the reason.
+--no-loop, SQ1 again in RGB-D, and SQ2 in RGB-D with and without loop closure (the metric odometry the loops correct
+on denoised IR, where the monocular map is lost in corners). A frontend whose weights are missing is listed as skipped with the reason.
 The clean-oracle row (off with --no-oracle) tracks the simulator's clean target of every IR frame, ablations
 included: the SLAM's own ceiling, so a failing row tells a denoiser that falls short from a tracker that does.
 
@@ -72,7 +73,7 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="render every K-th frame (default 3: 10 fps)")
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="render at most N frames per sequence")
     p.add_argument("--ablation-frontend", default="clear-ir", choices=list(FRONTENDS), metavar="NAME",
-                   help="frontend of the loop-closure (SQ2 --no-loop) and RGB-D (SQ1) rows")
+                   help="frontend of the loop-closure (SQ2 --no-loop, mono and RGB-D) and RGB-D (SQ1, SQ2) rows")
     p.add_argument("--no-ablations", action="store_true", help="only the frontend rows")
     p.add_argument("--no-oracle", action="store_true",
                    help=f"leave out the {ORACLE_FRONTEND} row (SLAM on the simulator's clean target: the ceiling)")
@@ -151,15 +152,16 @@ def frontend_choice(frontend: str):
 class PlannedRun:
     sequence: Sequence
     frontend: str
-    variant: str  # "main", "no-loop" or "rgbd" (see slam.bench_table.RunRecord)
+    variant: str  # "main", "no-loop", "rgbd" or "rgbd-no-loop" (see slam.bench_table.RunRecord)
 
     @property
     def name(self) -> str:
         return self.frontend if self.variant == "main" else f"{self.frontend}_{self.variant}"
 
     def options(self, base: RunOptions) -> RunOptions:
-        return replace(base, frontend=frontend_choice(self.frontend).name, loop_closure=self.variant != "no-loop",
-                       mode="rgbd" if self.variant == "rgbd" else base.mode)
+        return replace(base, frontend=frontend_choice(self.frontend).name,
+                       loop_closure=not self.variant.endswith("no-loop"),
+                       mode="rgbd" if self.variant.startswith("rgbd") else base.mode)
 
 
 def plan(settings: Settings) -> list[PlannedRun]:
@@ -177,8 +179,10 @@ def plan(settings: Settings) -> list[PlannedRun]:
                         for f in ablation_frontends(settings):
                             if seq == "sq2":
                                 runs.append(PlannedRun(s, f, "no-loop"))
-                            if seq == "sq1" and settings.run.mode != "rgbd":
+                            if seq in ("sq1", "sq2") and settings.run.mode != "rgbd":
                                 runs.append(PlannedRun(s, f, "rgbd"))
+                            if seq == "sq2" and settings.run.mode != "rgbd":
+                                runs.append(PlannedRun(s, f, "rgbd-no-loop"))
     return runs
 
 

@@ -27,7 +27,8 @@ class RunRecord:
     light: str
     seed: int
     frontend: str
-    variant: str  # "main" (as configured), "no-loop" (the same without loop closure) or "rgbd" (the same in RGB-D)
+    variant: str  # "main" (as configured), "no-loop" (the same without loop closure), "rgbd" (the same in RGB-D)
+    # or "rgbd-no-loop" (RGB-D without loop closure)
     mode: str  # "mono" or "rgbd"
     status: str  # "done" or "skipped"
     reason: str = ""  # why it was skipped
@@ -158,6 +159,16 @@ def _verdict(checks: list[bool]) -> str:
     return "not measured" if not checks else ("met" if all(checks) else "not met")
 
 
+def _loop_target(label: str, pairs: list[tuple[Cell, Cell]]) -> Target:
+    """SQ2 with loop closure against --no-loop; a pair without an accepted loop differs only by chance (RANSAC
+    draws): it is shown, not scored."""
+    scored = [on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs if on.loops_accepted]
+    return Target(f"loop closure lowers SQ2's RMSE against --no-loop ({label})", _verdict(scored),
+                  "; ".join(f"{on.scene} {on.light.upper()}: {on.ate_rmse_mean:.3f} vs {off.ate_rmse_mean:.3f} m, "
+                            f"{on.loops_accepted} loops accepted" + ("" if on.loops_accepted else " (not scored)")
+                            for on, off in pairs) or "no scored pair")
+
+
 def targets(cells: list[Cell], ablation_frontends: list[str]) -> list[Target]:
     """The issue's targets; the loop-closure one once per ablation frontend (the oracle's says whether the SLAM
     itself gains from loop closure, the clear-ir one whether it does on denoised IR)."""
@@ -182,21 +193,20 @@ def targets(cells: list[Cell], ablation_frontends: list[str]) -> list[Target]:
         Target("CLEAR-IR initialises and tracks on every sequence", _verdict([not c.failed for c in clear]),
                f"fails on: {where([c for c in clear if c.failed])}" if clear else "no clear-ir run"),
     ]
+    loop_variant = {"no-loop": "main", "rgbd-no-loop": "rgbd"}  # each --no-loop run and its run with loops
     for frontend in ablation_frontends:
-        pairs = []
-        for c in ran:
-            if c.variant == "no-loop" and c.frontend == frontend and c.seq == "sq2":
-                on = next((m for m in main if (m.scene, m.seq, m.light, m.frontend, m.mode)
-                           == (c.scene, c.seq, c.light, c.frontend, c.mode)), None)
-                if on is not None and on.status == "ok" and c.status == "ok":
-                    pairs.append((on, c))
-        # a pair without an accepted loop differs only by chance (RANSAC draws): it is shown, not scored
-        scored = [on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs if on.loops_accepted]
-        out.append(Target(f"loop closure lowers SQ2's RMSE against --no-loop ({frontend})", _verdict(scored),
-                          "; ".join(f"{on.scene} {on.light.upper()}: {on.ate_rmse_mean:.3f} vs "
-                                    f"{off.ate_rmse_mean:.3f} m, {on.loops_accepted} loops accepted"
-                                    + ("" if on.loops_accepted else " (not scored)")
-                                    for on, off in pairs) or "no scored pair"))
+        for mode in dict.fromkeys(c.mode for c in ran if c.variant in loop_variant and c.frontend == frontend):
+            pairs = []
+            for c in ran:
+                if c.variant in loop_variant and c.frontend == frontend and c.seq == "sq2" and c.mode == mode:
+                    on = next((m for m in ran if m.variant == loop_variant[c.variant] and
+                               (m.scene, m.seq, m.light, m.frontend, m.mode)
+                               == (c.scene, c.seq, c.light, c.frontend, c.mode)), None)
+                    if on is not None and on.status == "ok" and c.status == "ok":
+                        pairs.append((on, c))
+            out.append(_loop_target(f"{frontend}, {mode}", pairs))
+        if not any(c.variant in loop_variant and c.frontend == frontend for c in ran):
+            out.append(_loop_target(frontend, []))
     rgbd = [c for c in ran if c.frontend == "clear-ir" and c.seq == "sq1" and c.light == "ell" and c.mode == "rgbd"]
     out.append(Target("RGB-D RMSE <= 1% of path length on SQ1 ELL with CLEAR-IR",
                       _verdict([c.status == "ok" and c.ate_percent_of_path <= 1.0 for c in rgbd]),
@@ -256,12 +266,14 @@ def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list
                   "| scene | sequence | frontend | variant | ATE RMSE (m) | % of path | loops accepted / rejected |",
                   "| --- | --- | --- | --- | --- | --- | --- |"]
         by_key = {(c.scene, c.seq, c.light, c.frontend, c.variant): c for c in cells if c.frontend in ablation_frontends}
+        shown = set()
         for a in ablations:
-            base = by_key.get((a.scene, a.seq, a.light, a.frontend, "main"))
+            base = by_key.get((a.scene, a.seq, a.light, a.frontend, "rgbd" if a.variant == "rgbd-no-loop" else "main"))
             for c in (base, a):
-                if c is None:
+                if c is None or (c.scene, c.seq, c.light, c.frontend, c.variant) in shown:
                     continue
-                label = c.mode + (", --no-loop" if c.variant == "no-loop" else "")
+                shown.add((c.scene, c.seq, c.light, c.frontend, c.variant))
+                label = c.mode + (", --no-loop" if c.variant.endswith("no-loop") else "")
                 seeds = f"{len(c.seeds)} seed" + ("s" if len(c.seeds) > 1 else "")
                 pct = f"{c.ate_percent_of_path:.1f}%" if c.ate_percent_of_path is not None else ""
                 lines.append(f"| {c.scene} | {_column(c.seq, c.light)} | {c.frontend} | {label} ({seeds}) | "

@@ -77,6 +77,22 @@ def test_targets_compare_loop_closure_against_no_loop():
     assert "| test-office | SQ2 ELL | clear-ir | mono, --no-loop (1 seed) | 0.300 (80%) |" in text
 
 
+def test_rgbd_loop_closure_is_scored_against_rgbd_without_loops():
+    mono_on = make_cell([record(0, report(rmse=0.9, loops=1), seq="sq2")])
+    mono_off = make_cell([record(0, report(rmse=0.5), seq="sq2", variant="no-loop")])
+    rgbd_on = make_cell([record(0, report(rmse=0.08, loops=4), seq="sq2", variant="rgbd", mode="rgbd")])
+    rgbd_off = make_cell([record(0, report(rmse=0.09), seq="sq2", variant="rgbd-no-loop", mode="rgbd")])
+    cells = [mono_on, mono_off, rgbd_on, rgbd_off]
+    loop = {t.claim: t for t in targets(cells, ["clear-ir"]) if "loop closure" in t.claim}
+    mono = loop["loop closure lowers SQ2's RMSE against --no-loop (clear-ir, mono)"]
+    rgbd = loop["loop closure lowers SQ2's RMSE against --no-loop (clear-ir, rgbd)"]
+    assert mono.verdict == "not met" and "0.900 vs 0.500" in mono.detail  # not paired across modes
+    assert rgbd.verdict == "met" and "0.080 vs 0.090 m, 4 loops accepted" in rgbd.detail
+    text = markdown(cells, [], ["sq2"], ["ell"], ["clear-ir"], [])
+    assert text.count("| test-office | SQ2 ELL | clear-ir | rgbd (1 seed) | 0.080 (80%) |") == 1
+    assert "| test-office | SQ2 ELL | clear-ir | rgbd, --no-loop (1 seed) | 0.090 (80%) |" in text
+
+
 def test_tracker_target_is_the_tracking_stages_and_says_what_keyframe_mapping_adds():
     def verdict(tracker, frame):
         cell = make_cell([record(0, report(tracker=tracker, frame=frame))])
@@ -97,12 +113,13 @@ def test_quick_plan_covers_table_2_and_the_ablations(tmp_path):
     runs = bench.plan(s)
     assert s.run.resize is None and s.seeds == 1 and s.scenes == ["test-office"]  # each frontend its own scale
     main = {(r.sequence.seq, r.sequence.light, r.frontend) for r in runs if r.variant == "main"}
-    assert len(main) == 3 * 2 * (4 + 1) and len(runs) == len(main) + 4  # four frontends and the oracle
+    assert len(main) == 3 * 2 * (4 + 1) and len(runs) == len(main) + 8  # four frontends and the oracle
     assert {f for _, _, f in main} == {"raw-ir", "ir-classical", "clear-ir", "rgb", ORACLE_FRONTEND}
     extra = {(r.sequence.seq, r.sequence.light, r.variant, r.frontend) for r in runs if r.variant != "main"}
-    assert extra == {("sq2", "ell", "no-loop", f) for f in ("clear-ir", ORACLE_FRONTEND)} | {
-        ("sq1", "ell", "rgbd", f) for f in ("clear-ir", ORACLE_FRONTEND)}
-    assert [r.options(s.run).mode for r in runs if r.variant == "rgbd"] == ["rgbd", "rgbd"]
+    assert extra == {(seq, "ell", variant, f) for f in ("clear-ir", ORACLE_FRONTEND)
+                     for seq, variant in [("sq2", "no-loop"), ("sq1", "rgbd"), ("sq2", "rgbd"), ("sq2", "rgbd-no-loop")]}
+    assert {r.options(s.run).mode for r in runs if r.variant.startswith("rgbd")} == {"rgbd"}
+    assert not [r for r in runs if r.variant == "rgbd-no-loop" and r.options(s.run).loop_closure]
     assert {r.options(s.run).frontend for r in runs if r.frontend == ORACLE_FRONTEND} == {"raw-ir"}
     assert not [r for r in bench.plan(bench.settings_from(parse("--out", tmp_path, "--quick", "--no-oracle")))
                 if r.frontend == ORACLE_FRONTEND]
