@@ -13,10 +13,13 @@ included: the SLAM's own ceiling, so a failing row tells a denoiser that falls s
 Outputs: DIR/table.md, table.csv (one row per cell: scene, sequence, light, frontend, variant over the seeds),
 results.json (the bench settings, cells, issue-5 targets and every run with its report), plots/*.png (top views).
 Resumable: a run whose report.json is complete and whose options, weights and code match is not run again.
+--jobs N runs N sequences at a time in worker processes (each with --threads torch threads); a run's result does not
+depend on which process ran it.
 
 --quick: test-office only, one seed, frontends raw-ir, ir-classical, clear-ir and rgb, images at half size,
 sequences at 5 fps (--decimate 6), the ablations at ELL only. The full bench (defaults) is all three test scenes,
-every frontend, three seeds, full size, 10 fps; hours on a 2-core machine, so run it where there are cores to spare.
+every frontend, three seeds, each frontend at its own scale, 10 fps; hours on a 2-core machine, so run it where there
+are cores to spare, with --jobs.
 """
 from __future__ import annotations
 
@@ -68,7 +71,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--features", default="orb", choices=FEATURES, help="keypoint extractor")
     p.add_argument("--mode", default="mono", choices=["mono", "rgbd"], help="SLAM mode of the frontend rows")
     p.add_argument("--resize", type=float, default=None, metavar="S", help=f"image scale for SLAM (default: each frontend's own, {frontend_scales()})")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (per job)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="worker processes, one sequence each at a time (the full bench on a many-core machine: "
+                        "--jobs 8 --threads 2 on 16 cores)")
     p.add_argument("--decimate", type=int, default=None, metavar="K",
                    help="render every K-th frame (default 3: 10 fps)")
     p.add_argument("--max-frames", type=int, default=None, metavar="N", help="render at most N frames per sequence")
@@ -121,6 +127,8 @@ def settings_from(args: argparse.Namespace) -> Settings:
         raise InputError(f"--max-frames must be >= 3 (ATE needs 3 poses), got {settings.max_frames}")
     if args.threads < 1:
         raise InputError(f"--threads must be >= 1, got {args.threads}")
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be >= 1, got {args.jobs}")
     check_options(replace(settings.run, frontend="raw-ir"))
     if settings.out.exists() and not settings.out.is_dir():
         raise InputError(f"--out {settings.out} exists and is not a folder")
@@ -369,17 +377,23 @@ def _header(settings: Settings, argv: list[str], wall_s: float, counts: dict, lo
             + "".join(f" {f} weights sha256 {sha[:12]}." for f, sha in weights.items())]
 
 
-def execute(settings: Settings, preprocessing: dict[str, Preprocessing], skipped: dict[str, str],
-            counts: dict) -> list[RunRecord]:
-    """Render and run everything planned (reusing what is done); stops at Ctrl-C with counts["interrupted"] set."""
+def execute(settings: Settings, planned_runs: list[PlannedRun], preprocessing: dict[str, Preprocessing],
+            skipped: dict[str, str], counts: dict, bar=None) -> list[RunRecord]:
+    """Render and run `planned_runs` in order (reusing what is done); stops at Ctrl-C with counts["interrupted"]
+    set. `bar`: a progress bar to advance (default: one of its own)."""
     from slam.pipeline import run_recording
 
     color = any(frontend_choice(f).stream == "color" for f in settings.frontends if f not in skipped)
     records: list[RunRecord] = []
     bags: dict[Sequence, Path] = {}
-    bar = tqdm(plan(settings), desc="bench", unit="run", disable=None, file=sys.stderr)
+    own_bar = bar is None
+    bar = tqdm(total=len(planned_runs), desc="bench", unit="run", disable=None, file=sys.stderr) if own_bar else bar
+
+    def add(record: RunRecord) -> None:
+        records.append(record)
+        bar.update(1)
     try:
-        for planned in bar:
+        for planned in planned_runs:
             s = planned.sequence
             options = planned.options(settings.run)
             run_dir = Path("runs") / s.name / planned.name
@@ -387,10 +401,10 @@ def execute(settings: Settings, preprocessing: dict[str, Preprocessing], skipped
                                status="skipped", run_dir=str(run_dir))
             bar.set_postfix_str(f"{s.name} {planned.name}")
             if planned.frontend in skipped:
-                records.append(replace(record, reason=skipped[planned.frontend]))
+                add(replace(record, reason=skipped[planned.frontend]))
                 continue
             if options.mode == "rgbd" and frontend_choice(planned.frontend).stream != "ir":
-                records.append(replace(record, reason="n/a: RGB-D uses the depth aligned to IR1, so IR frontends only"))
+                add(replace(record, reason="n/a: RGB-D uses the depth aligned to IR1, so IR frontends only"))
                 continue
             if s not in bags:
                 cached = rendered(settings.sequences / s.name, sim_argv(s, settings, color))
@@ -415,12 +429,58 @@ def execute(settings: Settings, preprocessing: dict[str, Preprocessing], skipped
                 counts["runs_run"] += 1
             else:
                 counts["runs_reused"] += 1
-            records.append(replace(record, status="done", report=report))
+            add(replace(record, status="done", report=report))
     except KeyboardInterrupt:
         counts["interrupted"] = True
     finally:
-        bar.close()
+        if own_bar:
+            bar.close()
     return records
+
+
+def _execute_sequence(settings: Settings, planned_runs: list[PlannedRun]) -> tuple[list[RunRecord], dict]:
+    """One worker process of --jobs: its own preprocessing models and torch threads, one sequence's runs."""
+    import torch
+
+    torch.set_num_threads(settings.run.threads)
+    preprocessing, skipped = build_denoisers([p.frontend for p in planned_runs])
+    counts = {"runs_run": 0, "runs_reused": 0, "sequences_rendered": 0, "sequences_reused": 0, "interrupted": False}
+    with open(os.devnull, "w") as quiet:
+        bar = tqdm(total=len(planned_runs), disable=True, file=quiet)
+        return execute(settings, planned_runs, preprocessing, skipped, counts, bar), counts
+
+
+def execute_parallel(settings: Settings, jobs: int, counts: dict) -> list[RunRecord]:
+    """Every planned run, one sequence per worker process at a time (`jobs` of them), in the plan's order; Ctrl-C
+    lets the workers keep what they finished."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    runs = plan(settings)
+    by_sequence: dict[Sequence, list[PlannedRun]] = {}
+    for planned in runs:
+        by_sequence.setdefault(planned.sequence, []).append(planned)
+    done: dict[Sequence, list[RunRecord]] = {}
+    bar = tqdm(total=len(runs), desc=f"bench ({jobs} jobs)", unit="run", disable=None, file=sys.stderr)
+    pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        futures = {pool.submit(_execute_sequence, settings, group): seq for seq, group in by_sequence.items()}
+        for future in as_completed(futures):
+            records, worker_counts = future.result()
+            done[futures[future]] = records
+            for key, value in worker_counts.items():
+                counts[key] = (counts[key] or value) if key == "interrupted" else counts[key] + value
+            bar.update(len(records))
+    except KeyboardInterrupt:
+        counts["interrupted"] = True
+        pool.shutdown(wait=True, cancel_futures=True)
+        for future, seq in futures.items():
+            if future.done() and not future.cancelled() and future.exception() is None and seq not in done:
+                done[seq] = future.result()[0]
+    finally:
+        pool.shutdown(wait=True)
+        bar.close()
+    return [r for seq in by_sequence if seq in done for r in done[seq]]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -436,7 +496,10 @@ def run(args: argparse.Namespace) -> int:
     preprocessing, skipped = build_denoisers(settings.frontends + ([ORACLE_FRONTEND] if settings.oracle else [])
                                              + ([settings.ablation_frontend] if settings.ablation_lights else []))
     counts = {"runs_run": 0, "runs_reused": 0, "sequences_rendered": 0, "sequences_reused": 0, "interrupted": False}
-    records = execute(settings, preprocessing, skipped, counts)
+    if args.jobs > 1:
+        records = execute_parallel(settings, args.jobs, counts)
+    else:
+        records = execute(settings, plan(settings), preprocessing, skipped, counts)
     if not records:
         print("slam bench: interrupted before any run finished", file=sys.stderr)
         return 130

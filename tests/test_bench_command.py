@@ -252,10 +252,26 @@ def test_rerun_resumes_skipping_finished_runs_and_the_cached_sequence(tiny_bench
     assert (results["runs_run"], results["runs_reused"]) == (1, 2) and (runs / "raw-ir" / "report.json").is_file()
 
 
+def test_jobs_run_the_sequences_in_worker_processes_with_the_serial_results(tmp_path):
+    argv = ["bench", "--scenes", "test-office", "--seqs", "fb", "--lights", "ll", "ell", "--frontends", "raw-ir",
+            "ir-classical", "--seeds", "1", "--max-frames", "6", "--resize", "0.5", "--threads", "1", "--no-ablations",
+            "--no-oracle", "--sequences", str(tmp_path / "sequences")]
+    assert slam.cli.main([*argv, "--out", str(tmp_path / "serial")]) == 0
+    assert slam.cli.main([*argv, "--out", str(tmp_path / "parallel"), "--jobs", "2"]) == 0
+    serial, parallel = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("serial", "parallel"))
+    assert parallel["bench"]["runs_run"] == 4 and parallel["bench"]["sequences_reused"] == 2
+    assert [(r["seq"], r["light"], r["frontend"]) for r in parallel["runs"]] == [
+        (r["seq"], r["light"], r["frontend"]) for r in serial["runs"]]  # the plan's order
+    for r in serial["runs"]:
+        rel = Path(r["run_dir"]) / "trajectory.tum"
+        assert (tmp_path / "parallel" / rel).read_bytes() == (tmp_path / "serial" / rel).read_bytes()
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--seeds", "0"], "--seeds"),
     (["--max-frames", "2"], "--max-frames"),
     (["--resize", "0"], "--resize"),
+    (["--jobs", "0"], "--jobs"),
 ])
 def test_bad_flags_are_one_line_exit_2(tmp_path, capsys, argv, message):
     assert slam.cli.main(["bench", "--out", str(tmp_path / "b"), *argv]) == 2
