@@ -6,7 +6,8 @@ it through slam.pipeline.run_recording, the same code as `slam run`, into DIR/ru
 sequence with `slam sim --seed k`, which draws the device's dot pattern, the frame noise and the chassis vibration;
 the path, scene and lighting stay. Besides the frontend rows, the ablation frontend (clear-ir) runs SQ2 again with
 --no-loop, SQ1 again in RGB-D, and SQ2 in RGB-D with and without loop closure (the metric odometry the loops correct
-on denoised IR, where the monocular map is lost in corners). A frontend whose weights are missing is listed as skipped with the reason.
+on denoised IR, where the monocular map is lost in corners). A frontend whose weights are missing is listed as skipped
+with the reason.
 The clean-oracle row (off with --no-oracle) tracks the simulator's clean target of every IR frame, ablations
 included: the SLAM's own ceiling, so a failing row tells a denoiser that falls short from a tracker that does.
 
@@ -189,8 +190,8 @@ def plan(settings: Settings) -> list[PlannedRun]:
                                 runs.append(PlannedRun(s, f, "no-loop"))
                             if seq in ("sq1", "sq2") and settings.run.mode != "rgbd":
                                 runs.append(PlannedRun(s, f, "rgbd"))
-                            if seq == "sq2" and settings.run.mode != "rgbd":
-                                runs.append(PlannedRun(s, f, "rgbd-no-loop"))
+                                if seq == "sq2":
+                                    runs.append(PlannedRun(s, f, "rgbd-no-loop"))
     return runs
 
 
@@ -445,9 +446,8 @@ def _execute_sequence(settings: Settings, planned_runs: list[PlannedRun]) -> tup
     torch.set_num_threads(settings.run.threads)
     preprocessing, skipped = build_denoisers([p.frontend for p in planned_runs])
     counts = {"runs_run": 0, "runs_reused": 0, "sequences_rendered": 0, "sequences_reused": 0, "interrupted": False}
-    with open(os.devnull, "w") as quiet:
-        bar = tqdm(total=len(planned_runs), disable=True, file=quiet)
-        return execute(settings, planned_runs, preprocessing, skipped, counts, bar), counts
+    quiet = tqdm(total=len(planned_runs), disable=True)  # the parent's bar counts the runs
+    return execute(settings, planned_runs, preprocessing, skipped, counts, quiet), counts
 
 
 def execute_parallel(settings: Settings, jobs: int, counts: dict) -> list[RunRecord]:
@@ -463,6 +463,7 @@ def execute_parallel(settings: Settings, jobs: int, counts: dict) -> list[RunRec
     done: dict[Sequence, list[RunRecord]] = {}
     bar = tqdm(total=len(runs), desc=f"bench ({jobs} jobs)", unit="run", disable=None, file=sys.stderr)
     pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+    futures = {}
     try:
         futures = {pool.submit(_execute_sequence, settings, group): seq for seq, group in by_sequence.items()}
         for future in as_completed(futures):
