@@ -32,6 +32,8 @@ class SlamConfig:
     flow_levels: int = 2  # pyramid levels above it
     flow_max_forward_backward_px: float = 1.0
     flow_min_share: float = 0.5  # the followed pose stands if it keeps this share of the last frame's inliers
+    flow_max_points: int = 450  # map points followed at most, spread over the image (slam/optical_flow.py); a clean
+    # 640×480 frame sees ~700, whose Lucas-Kanade took 25 ms; the descriptors find the rest from the followed pose
     flow_candidates: int = 150  # keypoints without a map point followed at most (the strongest of each keyframe)
     flow_candidate_keyframes: int = 5  # a candidate not triangulated within this many keyframes is dropped
     flow_min_parallax_deg: float = 1.0

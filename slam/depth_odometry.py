@@ -26,6 +26,7 @@ class DepthOdometryOptions:
     turn_step_deg: float = 3.0
     min_inlier_share: float = 0.7  # of the current frame's points, at the finest level
     min_constraint: float = 0.018  # eigenvalue of the per-point information below which a direction is left free
+    converged_step: float = 1e-6  # a level stops iterating once no component of its step (rad, m) is larger
 
 
 @dataclass
@@ -34,6 +35,35 @@ class DepthLevel:
     vertex: np.ndarray  # H×W×3 float32 camera-frame points
     normal: np.ndarray  # H×W×3 float32 unit normals facing the camera
     valid: np.ndarray  # H×W bool: depth and a normal
+
+    def __post_init__(self):
+        # row-major float64 copies, gathered by flat pixel index on every ICP step (one index instead of two, and
+        # no conversion per step); the same values
+        self.flat_vertex = self.vertex.reshape(-1, 3).astype(np.float64)
+        self.flat_normal = self.normal.reshape(-1, 3).astype(np.float64)
+        self.flat_valid = self.valid.ravel()
+        self._sources: dict[int, np.ndarray] = {}
+
+    def sources(self, stride: int) -> np.ndarray:
+        """N×3 float64 points of the valid pixels on every `stride`-th row and column (cached: a frame is aligned
+        from up to four starts)."""
+        if stride not in self._sources:
+            self._sources[stride] = self.vertex[::stride, ::stride][self.valid[::stride, ::stride]].astype(np.float64)
+        return self._sources[stride]
+
+    def associate(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Projective data association of N×3 points in this level's camera: the indices of those that land on a
+        valid pixel, and that pixel's flat index."""
+        h, w = self.valid.shape
+        z = p[:, 2]
+        front = z > 1e-3
+        iz = 1.0 / np.where(front, z, 1.0)
+        u = np.rint(self.K[0, 0] * p[:, 0] * iz + self.K[0, 2]).astype(np.int64)
+        v = np.rint(self.K[1, 1] * p[:, 1] * iz + self.K[1, 2]).astype(np.int64)
+        keep = np.flatnonzero(front & (u >= 0) & (u < w) & (v >= 0) & (v < h))
+        pixel = v[keep] * w + u[keep]
+        ok = self.flat_valid[pixel]
+        return keep[ok], pixel[ok]
 
 
 @dataclass
@@ -117,28 +147,25 @@ class _Step:
 
 
 def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, max_distance: float,
-             min_constraint: float) -> _Step | None:
+             min_constraint: float, converged_step: float) -> _Step | None:
     """Gauss-Newton on the point-to-plane error of src (N×3, current camera) against ref; None: no overlap."""
-    h, w = ref.valid.shape
     step = None
     for _ in range(iterations):
         p = src @ T[:3, :3].T + T[:3, 3]
-        z = p[:, 2]
-        front = z > 1e-3
-        iz = 1.0 / np.where(front, z, 1.0)
-        u = np.rint(ref.K[0, 0] * p[:, 0] * iz + ref.K[0, 2]).astype(np.int64)
-        v = np.rint(ref.K[1, 1] * p[:, 1] * iz + ref.K[1, 2]).astype(np.int64)
-        keep = np.flatnonzero(front & (u >= 0) & (u < w) & (v >= 0) & (v < h))
-        keep = keep[ref.valid[v[keep], u[keep]]]
+        keep, pixel = ref.associate(p)
         p = p[keep]
-        d = p - ref.vertex[v[keep], u[keep]]
-        n = ref.normal[v[keep], u[keep]].astype(np.float64)
+        d = p - ref.flat_vertex[pixel]
+        n = ref.flat_normal[pixel]
         close = np.einsum("ij,ij->i", d, d) < max_distance**2
         p, n, d = p[close], n[close], d[close]
         if len(p) < 6:
             return None
         r = np.einsum("ij,ij->i", n, d)
-        J = np.hstack([np.cross(p, n), n])  # d r / d(ω, v) for the left perturbation T ← exp(δ)·T
+        J = np.empty((len(p), 6))  # d r / d(ω, v) for the left perturbation T ← exp(δ)·T: (p × n, n)
+        J[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
+        J[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
+        J[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+        J[:, 3:] = n
         scale = 1.4826 * np.median(np.abs(r)) + 1e-4
         weight = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))  # Huber at 1.345 σ
         Jw = J * weight[:, None]
@@ -149,7 +176,7 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, m
         delta = constrained @ (constrained.T @ delta)  # no step along a direction the geometry leaves free
         T = se3_exp(delta) @ T
         step = _Step(T, len(r), float(np.sqrt(np.mean(r * r))), eigval, eigvec)
-        if np.abs(delta).max() < 1e-6:
+        if np.abs(delta).max() < converged_step:
             break
     return step
 
@@ -157,17 +184,11 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, m
 def _point_to_plane_cost(ref: DepthLevel, src: np.ndarray, T: np.ndarray, truncation: float) -> float:
     """Truncated point-to-plane cost of src under T with projective association; a point without a partner costs
     the truncation."""
-    h, w = ref.valid.shape
     p = src @ T[:3, :3].T + T[:3, 3]
-    z = np.maximum(p[:, 2], 1e-3)
-    u = np.rint(ref.K[0, 0] * p[:, 0] / z + ref.K[0, 2]).astype(np.int64)
-    v = np.rint(ref.K[1, 1] * p[:, 1] / z + ref.K[1, 2]).astype(np.int64)
-    inside = (p[:, 2] > 1e-3) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    keep, pixel = ref.associate(p)
     cost = np.full(len(src), truncation**2)
-    k = np.flatnonzero(inside)
-    k = k[ref.valid[v[k], u[k]]]
-    r = np.einsum("ij,ij->i", ref.normal[v[k], u[k]], p[k] - ref.vertex[v[k], u[k]])
-    cost[k] = np.minimum(r * r, truncation**2)
+    r = np.einsum("ij,ij->i", ref.flat_normal[pixel], p[keep] - ref.flat_vertex[pixel])
+    cost[keep] = np.minimum(r * r, truncation**2)
     return float(cost.sum())
 
 
@@ -193,7 +214,7 @@ def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
     result = _refine(reference, current, T0, T0, options)
     if options.turn_search_deg > 0:
         coarse = current.levels[0]
-        turned = _best_turn(reference.levels[0], coarse.vertex[coarse.valid].astype(np.float64), T0, options)
+        turned = _best_turn(reference.levels[0], coarse.sources(1), T0, options)
         if not np.array_equal(turned, T0):
             other = _refine(reference, current, turned, T0, options)
             if (other.ok, other.inlier_share) > (result.ok, result.inlier_share):
@@ -208,10 +229,10 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
     last = len(reference.levels) - 1
     for i, (ref, cur) in enumerate(zip(reference.levels, current.levels)):
         stride = options.source_stride if i == last else 1
-        src = cur.vertex[::stride, ::stride][cur.valid[::stride, ::stride]].astype(np.float64)
+        src = cur.sources(stride)
         # the coarse levels have too few points to tell a free direction: they step freely, the finest level decides
         step = _iterate(ref, src, T, options.iterations[i], options.max_distance_m[i],
-                        options.min_constraint if i == last else 0.0)
+                        options.min_constraint if i == last else 0.0, options.converged_step)
         if step is None:
             return DepthAlignment(T0.copy(), 0, 0.0, np.inf, 0.0, False)
         T = step.T
@@ -220,7 +241,7 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
         constrained = step.eigvec[:, ~free]
         T = se3_exp(constrained @ (constrained.T @ se3_log(T @ invert(T0)))) @ T0
         step = _iterate(reference.levels[last], src, T, options.iterations[last], options.max_distance_m[last],
-                        options.min_constraint) or step
+                        options.min_constraint, options.converged_step) or step
     share = step.n_inliers / max(len(src), 1)
     free = step.eigval < options.min_constraint
     # a free direction that is mostly rotation: the guess's turn rate decided it, and that is what a motion model gets

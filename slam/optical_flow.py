@@ -58,6 +58,22 @@ class Candidates:
         return Candidates(np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64))
 
 
+def spread_subset(uv: np.ndarray, priority: np.ndarray, limit: int, image_size: tuple[int, int],
+                  grid: tuple[int, int] = (16, 12)) -> np.ndarray:
+    """Sorted indices of at most `limit` of the N×2 pixels, spread over the image: each cell of a `grid` (columns,
+    rows) gives its points in descending `priority`, one round of cells at a time (ties keep the given order)."""
+    if len(uv) <= limit:
+        return np.arange(len(uv))
+    cols = np.clip((uv[:, 0] * grid[0] / image_size[0]).astype(np.int64), 0, grid[0] - 1)
+    rows = np.clip((uv[:, 1] * grid[1] / image_size[1]).astype(np.int64), 0, grid[1] - 1)
+    cell = rows * grid[0] + cols
+    order = np.lexsort((-priority, cell))  # by cell, best first within it
+    first = np.flatnonzero(np.r_[True, cell[order][1:] != cell[order][:-1]])
+    rank = np.empty(len(uv), np.int64)
+    rank[order] = np.arange(len(uv)) - np.repeat(first, np.diff(np.r_[first, len(uv)]))
+    return np.sort(np.lexsort((-priority, rank))[:limit])
+
+
 def follow(previous: np.ndarray, current: np.ndarray, uv: np.ndarray, window: int, levels: int,
            max_forward_backward_px: float, min_motion_px: float, image_scale: float = 1.0,
            ) -> tuple[np.ndarray, np.ndarray]:

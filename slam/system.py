@@ -36,7 +36,7 @@ from slam.local_mapping import LocalMapper, triangulate_checked
 from slam.loop_closing import LoopCloser
 from slam.map import Keyframe, Map
 from slam.matcher import Matcher, NearestNeighbourMatcher
-from slam.optical_flow import Candidates, PointTracks, follow
+from slam.optical_flow import Candidates, PointTracks, follow, spread_subset
 from slam.place_recognition import KeyframeDatabase
 from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
 from slam.tracking import FrameEstimate, Tracker, image_fixed_keypoints
@@ -515,14 +515,16 @@ class Slam:
         c = self.config
         t0 = time.perf_counter()
         cand = self._candidates if self._candidates is not None else Candidates.empty()
-        n = len(self._tracks)
-        uv, keep = follow(self._previous_image, self._image, np.concatenate([self._tracks.uv, cand.uv]),
+        tracks = self._tracks.subset(spread_subset(self._tracks.uv, self.map.points.n_obs[self._tracks.point_ids],
+                                                   c.flow_max_points, (self.camera.width, self.camera.height)))
+        n = len(tracks)
+        uv, keep = follow(self._previous_image, self._image, np.concatenate([tracks.uv, cand.uv]),
                           c.flow_window, c.flow_levels, c.flow_max_forward_backward_px, c.fixed_pattern_px,
                           c.flow_image_scale)
         moved = np.flatnonzero(keep[n:])
         self._candidates = Candidates(uv[n:][moved], cand.kf_id[moved], cand.keypoint[moved])
         self._followed_at = index
-        followed = PointTracks(uv[:n][keep[:n]], self._tracks.point_ids[keep[:n]])
+        followed = PointTracks(uv[:n][keep[:n]], tracks.point_ids[keep[:n]])
         lat["optical_flow"] = (time.perf_counter() - t0) * 1e3
         est = self._tracker.track_followed(features, followed, self._ref_kf, fixed)
         if est is not None:

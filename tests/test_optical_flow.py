@@ -2,7 +2,7 @@
 import cv2
 import numpy as np
 
-from slam.optical_flow import follow
+from slam.optical_flow import follow, spread_subset
 
 
 def textured(seed: int, size=(240, 320), blur: float = 8.0) -> np.ndarray:
@@ -42,3 +42,17 @@ def test_refuses_tracks_whose_patch_changed_and_tracks_that_kept_their_pixel():
     assert keep[left].mean() > 0.9 and keep[right].mean() < 0.2
     _, still = follow(a, a.copy(), uv, window=41, levels=3, max_forward_backward_px=1.0, min_motion_px=2.0)
     assert not still.any()  # the projector's residue rides with the camera: a track that did not move is dropped
+
+
+def test_a_capped_subset_covers_every_occupied_cell_before_any_cell_gives_a_second_point():
+    rng = np.random.default_rng(0)
+    crowd = rng.uniform([0, 0], [40, 40], size=(200, 2))  # one corner of a 640×480 image, inside one cell
+    spread = np.stack(np.meshgrid(np.arange(100, 600, 100), np.arange(100, 480, 100)), -1).reshape(-1, 2) + 5.0
+    uv = np.concatenate([crowd, spread])
+    priority = np.zeros(len(uv))
+    priority[17] = 5  # the crowd's best point (most observations)
+    keep = spread_subset(uv, priority, 30, (640, 480), grid=(16, 12))
+    assert len(keep) == 30 and np.all(np.diff(keep) > 0)
+    assert set(range(200, len(uv))) <= set(keep)  # all 20 lone points, and the crowd's 10 best
+    assert 17 in keep and np.sum(keep < 200) == 10
+    assert np.array_equal(spread_subset(uv, priority, len(uv), (640, 480)), np.arange(len(uv)))

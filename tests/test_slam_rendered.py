@@ -36,16 +36,17 @@ def rendered():
     rig = d455_rig(0.5)
     renderer = Renderer(scene, rig, lighting_preset("ll"), device_seed=0)
     extractor = make_extractor("orb", top_k=1000)
-    frames, dark = [], []
+    frames, dark, clean = [], [], []
     for i, pose in enumerate(gt.poses):
         sim = renderer.render(pose, frame_seed=i)
         frames.append((extractor.extract(sim.clean), sim.depth))
         dark.append(sim.ir)
-    return rig.ir1, gt, frames, dark
+        clean.append(sim.clean)
+    return rig.ir1, gt, frames, dark, clean
 
 
 def run(rendered, mode):
-    camera, gt, frames, _ = rendered
+    camera, gt, frames, _, _ = rendered
     slam = Slam(camera, mode, SlamConfig(loop_closure=False))
     results = [slam.process(t, features, depth if mode == "rgbd" else None)
                for t, (features, depth) in zip(gt.t, frames)]
@@ -71,11 +72,36 @@ def test_rgbd_initialises_on_the_first_frame_and_tracks_every_frame(rendered):
     assert rigid.stats.rmse < 0.01 * path_length(gt)
 
 
+def test_optical_flow_follows_a_capped_spread_of_the_map_points_and_still_tracks(rendered, monkeypatch):
+    import slam.system
+
+    camera, gt, frames, _, clean = rendered
+    followed = []
+
+    def counting_follow(previous, current, uv, *args, **kwargs):
+        followed.append(len(uv))
+        return slam.optical_flow.follow(previous, current, uv, *args, **kwargs)
+
+    monkeypatch.setattr(slam.system, "follow", counting_follow)
+    runs = {}
+    for cap in (10**6, 60):
+        followed.clear()
+        config = SlamConfig(loop_closure=False, flow_max_points=cap)
+        slam_ = Slam(camera, "mono", config)
+        results = [slam_.process(t, features, None, image) for t, (features, _), image in zip(gt.t, frames, clean)]
+        runs[cap] = (max(followed), np.mean([r.state is TrackingState.OK for r in results]), slam_.trajectory())
+    limit = 60 + SlamConfig().flow_candidates
+    assert runs[10**6][0] > limit >= runs[60][0]  # the cap bound: clean frames see more map points than that
+    _, tracked, trajectory = runs[60]
+    assert tracked >= 0.85  # the descriptors find the rest of the local map from the followed pose
+    assert ate(gt, trajectory, "sim3").stats.rmse < 0.03 * path_length(gt)
+
+
 @pytest.fixture(scope="module")
 def denoised(rendered):
     from denoise.registry import make_denoiser
 
-    camera, gt, _, dark = rendered
+    camera, gt, _, dark, _ = rendered
     denoiser, extractor = make_denoiser("clear-ir"), make_extractor("orb", top_k=1000)
     images = [denoiser(ir) for ir in dark]
     return camera, gt, [(extractor.extract(im), im) for im in images]
