@@ -3,7 +3,7 @@
 The input is what the bench's clean-oracle row tracks: the simulator's clean target of every IR frame of a `slam sim`
 folder at 640×480, ORB, monocular with images (the largest tracker time of the quick bench, most of it Lucas-Kanade
 on ~700 followed map points). Features are extracted once; one SLAM per cap then takes each frame in turn, so a drift in
-the machine's speed (seen here: the same replay 20 ms a frame one minute, 36 ms a few minutes later) hits them alike.
+the machine's speed (seen here: the same code 1.6× faster one hour than the hour before) hits them alike.
 Reports the tracker's own time per tracked frame (mean, median, and the mean's ratio to the first cap's),
 Lucas-Kanade's part, the ATE and whether --repeats rounds gave the same trajectory. Run:
     OPENBLAS_NUM_THREADS=1 python -m bench.slam_flow_cap bench/results/slam-bench-quick/sequences/test-office_sq1_ell_seed0
