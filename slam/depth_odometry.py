@@ -26,7 +26,6 @@ class DepthOdometryOptions:
     turn_step_deg: float = 3.0
     min_inlier_share: float = 0.7  # of the current frame's points, at the finest level
     min_constraint: float = 0.018  # eigenvalue of the per-point information below which a direction is left free
-    converged_step: float = 1e-6  # a level stops iterating once no component of its step (rad, m) is larger
 
 
 @dataclass
@@ -147,7 +146,7 @@ class _Step:
 
 
 def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, max_distance: float,
-             min_constraint: float, converged_step: float) -> _Step | None:
+             min_constraint: float) -> _Step | None:
     """Gauss-Newton on the point-to-plane error of src (N×3, current camera) against ref; None: no overlap."""
     step = None
     for _ in range(iterations):
@@ -176,7 +175,7 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, m
         delta = constrained @ (constrained.T @ delta)  # no step along a direction the geometry leaves free
         T = se3_exp(delta) @ T
         step = _Step(T, len(r), float(np.sqrt(np.mean(r * r))), eigval, eigvec)
-        if np.abs(delta).max() < converged_step:
+        if np.abs(delta).max() < 1e-6:
             break
     return step
 
@@ -232,7 +231,7 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
         src = cur.sources(stride)
         # the coarse levels have too few points to tell a free direction: they step freely, the finest level decides
         step = _iterate(ref, src, T, options.iterations[i], options.max_distance_m[i],
-                        options.min_constraint if i == last else 0.0, options.converged_step)
+                        options.min_constraint if i == last else 0.0)
         if step is None:
             return DepthAlignment(T0.copy(), 0, 0.0, np.inf, 0.0, False)
         T = step.T
@@ -241,7 +240,7 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
         constrained = step.eigvec[:, ~free]
         T = se3_exp(constrained @ (constrained.T @ se3_log(T @ invert(T0)))) @ T0
         step = _iterate(reference.levels[last], src, T, options.iterations[last], options.max_distance_m[last],
-                        options.min_constraint, options.converged_step) or step
+                        options.min_constraint) or step
     share = step.n_inliers / max(len(src), 1)
     free = step.eigval < options.min_constraint
     # a free direction that is mostly rotation: the guess's turn rate decided it, and that is what a motion model gets
