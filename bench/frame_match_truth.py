@@ -6,9 +6,10 @@ correct when frame i's keypoint, moved into frame i + gap with the depth stream 
 within 3 px of its partner (at the scale the keypoints were found; frontend.evaluation's depth transfer, which
 also drops points hidden in the other view), and image-fixed when it is wrong and kept its
 pixel (< 2 px): the projector's pattern rides with the camera. With --flow, frame i's strongest keypoints are also
-followed into frame i + gap by the SLAM's optical flow (slam/optical_flow.py, its default settings) and scored the
-same way. Medians over pairs, as a Markdown table. Run:
-    python -m bench.frame_match_truth SEQ_DIR [SEQ_DIR ...] [--frontends clear-ir clean-oracle] [--gaps 1 3] [--flow]
+followed into frame i + gap by the SLAM's optical flow (slam/optical_flow.py, as `slam run` sets it for the
+frontend, or with --flow-window) and scored the same way. Medians over pairs, as a Markdown table. Run:
+    python -m bench.frame_match_truth SEQ_DIR [SEQ_DIR ...] [--frontends clear-ir clean-oracle] [--gaps 1 3] \
+        [--flow [--flow-window PX]]
 """
 from __future__ import annotations
 
@@ -54,13 +55,14 @@ def frame_images(seq: Path, frontend: str, scale: float | None):
 
 
 def followed_counts(image_a: np.ndarray, image_b: np.ndarray, keypoints: np.ndarray, a_to_b, scale: float,
-                    ) -> tuple[int, int]:
-    """(followed, correct) of the strongest keypoints of image a followed into image b by the SLAM's optical flow."""
+                    window: int) -> tuple[int, int]:
+    """(followed, correct) of the strongest keypoints of image a followed into image b by the SLAM's optical flow
+    (SlamConfig's settings with a Lucas-Kanade `window` in px at the flow's scale)."""
     c = SlamConfig()
     shrink = lambda im: cv2.resize(im, None, fx=c.flow_image_scale, fy=c.flow_image_scale,  # noqa: E731
                                    interpolation=cv2.INTER_AREA)
     uv = keypoints[:FLOW_KEYPOINTS].astype(np.float64)
-    moved, keep = follow(shrink(image_a), shrink(image_b), uv, c.flow_window, c.flow_levels,
+    moved, keep = follow(shrink(image_a), shrink(image_b), uv, window, c.flow_levels,
                          c.flow_max_forward_backward_px, c.fixed_pattern_px, c.flow_image_scale)
     idx = np.flatnonzero(keep)
     same = Matches(np.arange(len(idx)), np.arange(len(idx)), np.zeros(len(idx)))
@@ -68,8 +70,8 @@ def followed_counts(image_a: np.ndarray, image_b: np.ndarray, keypoints: np.ndar
     return len(idx), int(correct.sum())
 
 
-def pair_counts(frames, cam, gt, gap: int, extractor, flow: bool = False) -> np.ndarray:
-    """Per pair: keypoints, matches, correct, image-fixed wrong ones; with `flow` also followed and correct."""
+def pair_counts(frames, cam, gt, gap: int, extractor, flow_window: int | None = None) -> np.ndarray:
+    """Per pair: keypoints, matches, correct, image-fixed wrong ones; with a `flow_window` also followed and correct."""
     poses = [gt.poses[np.argmin(np.abs(gt.t - t))] for t, _, _ in frames]
     feats = [extractor.extract(image) for _, image, _ in frames]
     rows = []
@@ -82,8 +84,8 @@ def pair_counts(frames, cam, gt, gap: int, extractor, flow: bool = False) -> np.
         correct = correct_matches(k0, k1, m, i_to_j, CORRECT_PX / s)  # 3 px at the scale they were found
         fixed = np.linalg.norm(k1[m.index1] - k0[m.index0], axis=1) * s < FIXED_PX
         row = (len(feats[i]), len(m), correct.sum(), (fixed & ~correct).sum())
-        if flow:
-            row += followed_counts(frames[i][1], frames[j][1], feats[i].keypoints, i_to_j, s)
+        if flow_window is not None:
+            row += followed_counts(frames[i][1], frames[j][1], feats[i].keypoints, i_to_j, s, flow_window)
         rows.append(row)
     return np.array(rows)
 
@@ -97,6 +99,8 @@ def main() -> None:
     p.add_argument("--features", default="orb")
     p.add_argument("--flow", action="store_true",
                    help=f"also follow the {FLOW_KEYPOINTS} strongest keypoints by the SLAM's optical flow")
+    p.add_argument("--flow-window", type=int, default=None,
+                   help="the flow's Lucas-Kanade window in px at its scale (default: the frontend's, as `slam run`)")
     args = p.parse_args()
     extractor = make_extractor(args.features)
     flow_columns = " followed | followed correct |" if args.flow else ""
@@ -106,7 +110,8 @@ def main() -> None:
         for frontend in args.frontends:
             frames, cam, gt = frame_images(seq, frontend, args.resize)
             for gap in args.gaps:
-                med = np.median(pair_counts(frames, cam, gt, gap, extractor, args.flow), axis=0)
+                window = args.flow_window or FRONTENDS["raw-ir" if frontend == ORACLE_FRONTEND else frontend].flow_window
+                med = np.median(pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None), axis=0)
                 print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(f"{v:.0f}" for v in med) + " |")
 
 

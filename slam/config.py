@@ -28,7 +28,7 @@ class SlamConfig:
     # the depth poses the frame, and the flow there measured worse: nine ELL runs' median 0.5 -> 3.3 % of path)
     optical_flow: bool = True
     flow_image_scale: float = 0.5  # the images are followed at this scale (faster, and a wider window)
-    flow_window: int = 21  # px, Lucas-Kanade window at that scale (42 px of the tracked image)
+    flow_window: int = 21  # px, Lucas-Kanade window at that scale; `slam run` sets each frontend's (slam/frontends.py)
     flow_levels: int = 2  # pyramid levels above it
     flow_max_forward_backward_px: float = 1.0
     flow_min_share: float = 0.5  # the followed pose stands if it keeps this share of the last frame's inliers

@@ -166,7 +166,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         if options.max_frames:
             total = min(total, options.max_frames)
         config = SlamConfig(loop_closure=vocabulary is not None, depth_scale=rec.rig.depth_scale,
-                            depth_odometry=options.depth_odometry)
+                            depth_odometry=options.depth_odometry, flow_window=choice.flow_window)
         slam = Slam(camera, mode=options.mode, config=config, vocabulary=vocabulary)
         logger = None
         if options.rrd:

@@ -44,10 +44,10 @@ def test_the_flow_follows_the_wall_and_drops_the_pattern_that_kept_its_pixel():
     poses = np.stack([np.eye(4), np.eye(4)])
     poses[1, 0, 3] = shift * z / cam.fx
     frames = [(0.0, images[0], depth), (0.1, images[1], depth)]
-    row, = pair_counts(frames, cam, Trajectory(np.array([0.0, 0.1]), poses), 1, make_extractor("orb"), flow=True)
+    row, = pair_counts(frames, cam, Trajectory(np.array([0.0, 0.1]), poses), 1, make_extractor("orb"), flow_window=21)
     followed, correct = row[4], row[5]
     assert followed > 100 and correct > 0.9 * followed
     still = [(0.0, images[0], depth), (0.1, images[0].copy(), depth)]
     row, = pair_counts(still, cam, Trajectory(np.array([0.0, 0.1]), np.stack([np.eye(4)] * 2)), 1,
-                       make_extractor("orb"), flow=True)
+                       make_extractor("orb"), flow_window=21)
     assert row[4] == 0  # nothing moved: every track kept its pixel and is dropped

@@ -114,3 +114,20 @@ def test_rgbd_reports_the_frames_depth_odometry_posed_and_the_flag_turns_it_off(
         assert (report["depth_posed"] > 0) == (state == "on")  # the sample's first frames: a wall and the floor
         assert f"| depth odometry | {state}: {report['depth_posed']} of 6 tracked frames" in (out / "report.md").read_text()
         assert ("slam/depth_odometry" in report["latency_ms"]) == (state == "on")
+
+
+def test_each_frontend_runs_the_optical_flow_with_its_own_window(tmp_path, monkeypatch):
+    import slam.system
+
+    windows = {}
+
+    class Recording(slam.system.Slam):
+        def __init__(self, camera, mode, config, **kwargs):
+            windows[frontend] = config.flow_window
+            super().__init__(camera, mode, config, **kwargs)
+
+    monkeypatch.setattr(slam.system, "Slam", Recording)
+    for frontend in ("raw-ir", "ir-classical"):
+        assert run(SAMPLE, "--frontend", frontend, "--max-frames", "2", "--out", tmp_path / frontend) == 0
+    # the denoisers' smooth output needs the wide window; sharp frames (raw, colour, the clean target) the small one
+    assert windows == {"raw-ir": 11, "ir-classical": 21}
