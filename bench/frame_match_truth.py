@@ -110,7 +110,8 @@ def main() -> None:
         for frontend in args.frontends:
             frames, cam, gt = frame_images(seq, frontend, args.resize)
             for gap in args.gaps:
-                window = args.flow_window or FRONTENDS["raw-ir" if frontend == ORACLE_FRONTEND else frontend].flow_window
+                choice = FRONTENDS["raw-ir" if frontend == ORACLE_FRONTEND else frontend]
+                window = args.flow_window or choice.flow_window
                 med = np.median(pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None), axis=0)
                 print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(f"{v:.0f}" for v in med) + " |")
 

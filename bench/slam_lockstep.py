@@ -2,13 +2,14 @@
 
 A frontend's images of a `slam sim` folder (its preprocessing at its own scale, as `slam run` feeds them, or the
 simulator's clean target for clean-oracle, which runs as raw-ir) are preprocessed and their features extracted once;
-one monocular SLAM per variant (`default`: SlamConfig as `slam run` sets it for the frontend) then takes each frame in turn, the order rotating from frame to frame, so a drift in the machine's speed
-(seen here: the same code 1.6× faster one hour than the hour before) hits them alike. Reports the tracker's own time
-per tracked frame (mean, median, and the mean's ratio to the first variant's), Lucas-Kanade's part, the ATE and
-whether --repeats rounds gave the same trajectory. A variant is `default` or `field=value[,field=value]` changed from
-it. Run:
-    OPENBLAS_NUM_THREADS=1 python -m bench.slam_lockstep bench/results/slam-bench-quick/sequences/test-office_sq1_ell_seed0 \
-        --frontend clean-oracle --variants flow_window=21 default
+one monocular SLAM per variant (`default`: SlamConfig as `slam run` sets it for the frontend) then takes each frame
+in turn, the order rotating from frame to frame, so a drift in the machine's speed (seen here: the same code 1.6×
+faster one hour than the hour before) hits them alike. Reports the tracker's own time per tracked frame (mean,
+median, and the mean's ratio to the first variant's), Lucas-Kanade's part, the ATE and whether --repeats rounds gave
+the same trajectory. A variant is `default` or `field=value[,field=value]` changed from it. Run:
+    OPENBLAS_NUM_THREADS=1 python -m bench.slam_lockstep \
+        bench/results/slam-bench-quick/sequences/test-office_sq1_ell_seed0 --frontend clean-oracle \
+        --variants flow_window=21 default
 """
 from __future__ import annotations
 

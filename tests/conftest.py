@@ -133,3 +133,22 @@ def rs_paced_pipeline() -> Callable[[Path], object]:
         assert not pipeline.get_active_profile().get_device().as_playback().is_real_time()
         return pipeline
     return start
+
+
+PLAYBACK_TRIES = 3
+
+
+@pytest.fixture
+def rs_complete_playback() -> Callable[..., object]:
+    """rs_complete_playback(play, expected) -> play()'s result, played again while fewer than `expected` frames
+    arrived (at most PLAYBACK_TRIES times; `play` returns the list of frames it read, or a tuple that starts with it).
+    Even at the reader's pace a slow machine can let librealsense's player overwrite a frame in the pipeline's
+    one-frame queue (seen in CI: the first of six, or all three, missing); a bag that lacks a frame fails every try."""
+    def complete(play: Callable[[], list], expected: int):
+        for _ in range(PLAYBACK_TRIES):
+            result = play()
+            frames = result[0] if isinstance(result, tuple) else result
+            if len(frames) >= expected:
+                break
+        return result
+    return complete

@@ -75,20 +75,25 @@ def test_bag_round_trip_adds_the_denoised_topic_and_keeps_every_stream(tmp_path,
 
 
 def test_librealsense_output_still_plays_back_in_librealsense(tmp_path, slam, bag_rig, bag_make_frames,
-                                                              rs_paced_pipeline):
+                                                              rs_paced_pipeline, rs_complete_playback):
     frames = bag_make_frames(bag_rig, 3, emitter=lambda i: True)
     _write_bag(tmp_path / "in.bag", bag_rig, frames, LIBREALSENSE, "ros1")
     assert slam(tmp_path / "in.bag", "--model", "raw", "--out", tmp_path / "out.bag")[0] == 0
-    pipeline = rs_paced_pipeline(tmp_path / "out.bag")
-    played = []
-    try:
-        while True:
-            ok, frameset = pipeline.try_wait_for_frames(10000 if len(played) < 3 else 300)  # generous: shared CPUs
-            if not ok:
-                break
-            played.append(np.asanyarray(frameset.get_infrared_frame(1).get_data()).copy())
-    finally:
-        pipeline.stop()
+
+    def play():
+        pipeline = rs_paced_pipeline(tmp_path / "out.bag")
+        played = []
+        try:
+            while True:
+                ok, frameset = pipeline.try_wait_for_frames(10000 if len(played) < 3 else 300)  # generous: shared CPUs
+                if not ok:
+                    break
+                played.append(np.asanyarray(frameset.get_infrared_frame(1).get_data()).copy())
+        finally:
+            pipeline.stop()
+        return played
+
+    played = rs_complete_playback(play, 3)
     assert len(played) == 3 and all(np.array_equal(p, f.ir) for p, f in zip(played, frames))
 
 

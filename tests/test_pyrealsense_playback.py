@@ -19,8 +19,9 @@ except ImportError as err:  # the wheel needs Debian's libusb-1.0-0 at import ti
 
 
 def _play(pipeline, expected: int):
-    """Every frameset of a started playback pipeline (rs_paced_pipeline), decoded by librealsense, as plain
-    numpy/python values (after `expected` frames it waits only briefly for any surplus one)."""
+    """(frames, profile): every frameset of a started playback pipeline (rs_paced_pipeline), decoded by
+    librealsense, as plain numpy/python values (after `expected` frames it waits only briefly for any surplus one),
+    and what the active profile says of the streams."""
     profile = pipeline.get_active_profile()
     out = {"frames": [], "profile": {}}
     try:  # read frames at once: queries of the profile here cost enough under load to matter
@@ -52,25 +53,24 @@ def _play(pipeline, expected: int):
         }
     finally:
         pipeline.stop()
-    return out
+    return out["frames"], out["profile"]
 
 
 @pytest.mark.parametrize("trailer", [True, False], ids=["librealsense>=2.49", "older"])
-def test_pyrealsense2_plays_our_bag_back(tmp_path, bag_rig, bag_make_frames, rs_paced_pipeline, trailer):
+def test_pyrealsense2_plays_our_bag_back(tmp_path, bag_rig, bag_make_frames, rs_paced_pipeline, rs_complete_playback,
+                                         trailer):
     frames = bag_make_frames(bag_rig, 6)
     path = tmp_path / "viewer.bag"
     with BagWriter(path, bag_rig, layout=LIBREALSENSE, depth_units_trailer=trailer) as w:
         for f in frames:
             w.write(f)
-    played = _play(rs_paced_pipeline(path), len(frames))
-    got = played["frames"]
+    got, profile = rs_complete_playback(lambda: _play(rs_paced_pipeline(path), len(frames)), len(frames))
     assert [g["number"] for g in got] == [f.index for f in frames]
     for want, have in zip(frames, got):
         assert np.array_equal(have["ir"], want.ir)
         assert np.array_equal(have["depth"], want.depth)
         assert have["emitter"] == int(want.emitter_on)
         assert have["timestamp_ms"] == pytest.approx(want.t * 1e3, abs=1e-3)
-    profile = played["profile"]
     T_color_ir1 = np.linalg.inv(bag_rig.T_ir1_color)
     assert np.allclose(profile["depth_to_color_R"], T_color_ir1[:3, :3], atol=1e-6)
     assert np.allclose(profile["depth_to_color_t"], T_color_ir1[:3, 3], atol=1e-6)
@@ -81,7 +81,8 @@ def test_pyrealsense2_plays_our_bag_back(tmp_path, bag_rig, bag_make_frames, rs_
     assert profile["name"] == "Intel RealSense D455"
 
 
-def test_streams_the_frames_lack_are_not_described(tmp_path, bag_rig, bag_make_frames, rs_paced_pipeline):
+def test_streams_the_frames_lack_are_not_described(tmp_path, bag_rig, bag_make_frames, rs_paced_pipeline,
+                                                   rs_complete_playback):
     """The rig has IR2 and colour but the frames carry only IR1 and depth: a described stream that never delivers
     would stall librealsense's pipeline, so the bag must describe only what it holds."""
     from dataclasses import replace
@@ -91,17 +92,22 @@ def test_streams_the_frames_lack_are_not_described(tmp_path, bag_rig, bag_make_f
     with BagWriter(path, bag_rig, layout=LIBREALSENSE) as w:
         for f in frames:
             w.write(f)
-    pipeline = rs_paced_pipeline(path)
-    profile = pipeline.get_active_profile()
-    try:
-        kinds = sorted((s.stream_type().name, s.stream_index()) for s in profile.get_streams())
-        got = []
-        while len(got) < len(frames):
-            ok, fs = pipeline.try_wait_for_frames(3000)
-            if not ok:
-                break
-            got.append(np.asanyarray(fs.get_infrared_frame(1).get_data()).copy())
-    finally:
-        pipeline.stop()
+
+    def play():
+        pipeline = rs_paced_pipeline(path)
+        profile = pipeline.get_active_profile()
+        try:
+            kinds = sorted((s.stream_type().name, s.stream_index()) for s in profile.get_streams())
+            got = []
+            while len(got) < len(frames):
+                ok, fs = pipeline.try_wait_for_frames(3000)
+                if not ok:
+                    break
+                got.append(np.asanyarray(fs.get_infrared_frame(1).get_data()).copy())
+        finally:
+            pipeline.stop()
+        return got, kinds
+
+    got, kinds = rs_complete_playback(play, len(frames))
     assert kinds == [("depth", 0), ("infrared", 1)]
     assert len(got) == len(frames) and all(np.array_equal(g, f.ir) for g, f in zip(got, frames))
