@@ -25,8 +25,8 @@ from denoise.registry import make_denoiser
 from frontend.evaluation import CORRECT_PX, correct_matches, depth_transfers
 from frontend.matching import Matches, match_features
 from frontend.registry import make_extractor
+from slam.bench_command import frontend_choice
 from slam.config import SlamConfig
-from slam.frontends import FRONTENDS
 from slam.optical_flow import follow
 from slam.pipeline import ORACLE_FRONTEND
 
@@ -37,7 +37,7 @@ FLOW_KEYPOINTS = 300
 def frame_images(seq: Path, frontend: str, scale: float | None):
     """(t, image at the frontend's scale, depth in metres at full size) of every frame, and the IR1 camera."""
     oracle = frontend == ORACLE_FRONTEND
-    choice = FRONTENDS["raw-ir" if oracle else frontend]
+    choice = frontend_choice(frontend)
     s = choice.scale if scale is None else scale
     denoiser = None if oracle else make_denoiser(choice.denoiser)
     truth = TruthReader(seq / "truth") if oracle else None
@@ -109,9 +109,8 @@ def main() -> None:
     for seq in args.sequences:
         for frontend in args.frontends:
             frames, cam, gt = frame_images(seq, frontend, args.resize)
+            window = args.flow_window or frontend_choice(frontend).flow_window
             for gap in args.gaps:
-                choice = FRONTENDS["raw-ir" if frontend == ORACLE_FRONTEND else frontend]
-                window = args.flow_window or choice.flow_window
                 med = np.median(pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None), axis=0)
                 print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(f"{v:.0f}" for v in med) + " |")
 

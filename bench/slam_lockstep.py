@@ -27,6 +27,7 @@ from datasets.sim.truth import TruthReader
 from datasets.trajectory import Trajectory
 from denoise.registry import make_denoiser
 from frontend.registry import make_extractor
+from slam.bench_command import frontend_choice
 from slam.config import SlamConfig
 from slam.evaluation import ate
 from slam.frontends import FRONTENDS, camera_for, frame_image
@@ -53,7 +54,7 @@ def load(folder: Path, frontend: str, with_depth: bool = False):
     """The tracked camera, its ground truth, the depth scale and per-frame (t, features, image, depth or None) of a
     `slam sim` folder."""
     oracle = frontend == ORACLE_FRONTEND
-    choice = FRONTENDS["raw-ir" if oracle else frontend]
+    choice = frontend_choice(frontend)
     truth = TruthReader(folder / "truth") if oracle else None
     denoiser = None if oracle else make_denoiser(choice.denoiser)
     extractor = make_extractor("orb", top_k=1000)
@@ -104,7 +105,7 @@ def main() -> None:
     parser.add_argument("--mode", choices=["mono", "rgbd"], default="mono", help="rgbd: with the depth aligned to IR1")
     parser.add_argument("--repeats", type=int, default=2, help="lockstep rounds (the trajectories must agree)")
     args = parser.parse_args()
-    choice = FRONTENDS["raw-ir" if args.frontend == ORACLE_FRONTEND else args.frontend]
+    choice = frontend_choice(args.frontend)
     if args.mode == "rgbd" and choice.stream != "ir":
         raise SystemExit(f"--mode rgbd: the depth is aligned to IR1, so it needs an IR frontend, not {args.frontend}")
     camera, gt, depth_scale, frames = load(args.sequence, args.frontend, with_depth=args.mode == "rgbd")
