@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from slam.geometry import invert, orthonormalised, se3_exp, se3_log
+from slam.point_to_plane import normal_equations, truncated_cost
 
 
 @dataclass(frozen=True)
@@ -36,8 +37,8 @@ class DepthLevel:
     valid: np.ndarray  # H×W bool: depth and a normal
 
     def __post_init__(self):
-        # row-major float64 copies, gathered by flat pixel index on every ICP step (one index instead of two, and
-        # no conversion per step); the same values
+        # row-major float64 copies, read by flat pixel index on every ICP step (slam/point_to_plane.py); the same
+        # values
         self.flat_vertex = self.vertex.reshape(-1, 3).astype(np.float64)
         self.flat_normal = self.normal.reshape(-1, 3).astype(np.float64)
         self.flat_valid = self.valid.ravel()
@@ -49,20 +50,6 @@ class DepthLevel:
         if stride not in self._sources:
             self._sources[stride] = self.vertex[::stride, ::stride][self.valid[::stride, ::stride]].astype(np.float64)
         return self._sources[stride]
-
-    def associate(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Projective data association of N×3 points in this level's camera: the indices of those that land on a
-        valid pixel, and that pixel's flat index."""
-        h, w = self.valid.shape
-        z = p[:, 2]
-        front = z > 1e-3
-        iz = 1.0 / np.where(front, z, 1.0)
-        u = np.rint(self.K[0, 0] * p[:, 0] * iz + self.K[0, 2]).astype(np.int64)
-        v = np.rint(self.K[1, 1] * p[:, 1] * iz + self.K[1, 2]).astype(np.int64)
-        keep = np.flatnonzero(front & (u >= 0) & (u < w) & (v >= 0) & (v < h))
-        pixel = v[keep] * w + u[keep]
-        ok = self.flat_valid[pixel]
-        return keep[ok], pixel[ok]
 
 
 @dataclass
@@ -149,55 +136,32 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, m
              min_constraint: float) -> _Step | None:
     """Gauss-Newton on the point-to-plane error of src (N×3, current camera) against ref; None: no overlap."""
     step = None
+    h, w = ref.valid.shape
     for _ in range(iterations):
-        p = src @ T[:3, :3].T + T[:3, 3]
-        keep, pixel = ref.associate(p)
-        p = p[keep]
-        d = p - ref.flat_vertex[pixel]
-        n = ref.flat_normal[pixel]
-        close = np.einsum("ij,ij->i", d, d) < max_distance**2
-        p, n, d = p[close], n[close], d[close]
-        if len(p) < 6:
+        H, g, n, rmse = normal_equations(src, T, ref.K, ref.flat_vertex, ref.flat_normal, ref.flat_valid, w, h,
+                                         max_distance)
+        if n < 6:
             return None
-        r = np.einsum("ij,ij->i", n, d)
-        J = np.empty((len(p), 6))  # d r / d(ω, v) for the left perturbation T ← exp(δ)·T: (p × n, n)
-        J[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
-        J[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
-        J[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
-        J[:, 3:] = n
-        scale = 1.4826 * np.median(np.abs(r)) + 1e-4
-        weight = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))  # Huber at 1.345 σ
-        Jw = J * weight[:, None]
-        H = Jw.T @ J
-        delta = -np.linalg.solve(H + 1e-9 * np.eye(6), Jw.T @ r)
-        eigval, eigvec = np.linalg.eigh(H / len(r))
-        constrained = eigvec[:, eigval >= min_constraint]
-        delta = constrained @ (constrained.T @ delta)  # no step along a direction the geometry leaves free
+        eigval, eigvec = np.linalg.eigh(H / n)
+        constrained = eigval >= min_constraint  # no step along a direction the geometry leaves free
+        V = eigvec[:, constrained]
+        delta = -V @ ((V.T @ g) / (n * eigval[constrained] + 1e-9))  # (H + 1e-9·I)⁻¹g within the constrained span
         T = se3_exp(delta) @ T
-        step = _Step(T, len(r), float(np.sqrt(np.mean(r * r))), eigval, eigvec)
+        step = _Step(T, n, rmse, eigval, eigvec)
         if np.abs(delta).max() < 1e-6:
             break
     return step
-
-
-def _point_to_plane_cost(ref: DepthLevel, src: np.ndarray, T: np.ndarray, truncation: float) -> float:
-    """Truncated point-to-plane cost of src under T with projective association; a point without a partner costs
-    the truncation."""
-    p = src @ T[:3, :3].T + T[:3, 3]
-    keep, pixel = ref.associate(p)
-    cost = np.full(len(src), truncation**2)
-    r = np.einsum("ij,ij->i", ref.flat_normal[pixel], p[keep] - ref.flat_vertex[pixel])
-    cost[keep] = np.minimum(r * r, truncation**2)
-    return float(cost.sum())
 
 
 def _best_turn(ref: DepthLevel, src: np.ndarray, T: np.ndarray, options: DepthOdometryOptions) -> np.ndarray:
     """The guess turned about the camera's vertical axis by whichever yaw fits the coarse depth best: a motion model
     misses the start and end of a turn by a whole turn step, and from there ICP falls into a wrong minimum."""
     best, best_cost = T, np.inf
+    h, w = ref.valid.shape
     for yaw in np.radians(np.arange(-options.turn_search_deg, options.turn_search_deg + 1e-9, options.turn_step_deg)):
         candidate = T @ se3_exp(np.array([0.0, yaw, 0.0, 0.0, 0.0, 0.0]))
-        cost = _point_to_plane_cost(ref, src, candidate, options.max_distance_m[0])
+        cost = truncated_cost(src, candidate, ref.K, ref.flat_vertex, ref.flat_normal, ref.flat_valid, w, h,
+                              options.max_distance_m[0])
         if cost < best_cost:
             best, best_cost = candidate, cost
     return best

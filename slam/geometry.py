@@ -4,6 +4,8 @@ Poses are 4×4 `T_a_b` (points in b → a); a similarity is the 4×4 `[s·R t; 0
 """
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -54,34 +56,47 @@ def invert_similarity(S: np.ndarray) -> np.ndarray:
 def skew(v: np.ndarray) -> np.ndarray:
     """N×3 vectors → N×3×3 cross-product matrices (a single 3-vector gives one 3×3)."""
     v = np.asarray(v, dtype=np.float64)
-    single = v.ndim == 1
+    if v.ndim == 1:  # the hot case (every SE(3) exponential): one array built directly
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
     v = v.reshape(-1, 3)
     S = np.zeros((len(v), 3, 3))
     S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
     S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    return S[0] if single else S
+    return S
+
+
+def _exp_coefficients(omega: np.ndarray) -> tuple[float, float, float, float]:
+    """θ = |ω| and the Rodrigues coefficients sin θ/θ, (1 − cos θ)/θ², (1 − sin θ/θ)/θ² of the SO(3) exponential
+    and its left Jacobian (0 for θ < 1e-10, where both are first order)."""
+    theta = math.sqrt(float(omega @ omega))
+    if theta < 1e-10:
+        return theta, 1.0, 0.0, 0.0
+    sin_over = math.sin(theta) / theta
+    return theta, sin_over, (1 - math.cos(theta)) / theta**2, (1 - sin_over) / theta**2
 
 
 def _left_jacobian(omega: np.ndarray) -> np.ndarray:
     """V(ω), the translation part of the SE(3) exponential: t = V·v."""
-    theta = float(np.linalg.norm(omega))
+    theta, _, b, c = _exp_coefficients(omega)
     W = skew(omega)
     if theta < 1e-10:
         return np.eye(3) + 0.5 * W
-    return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (1 - np.sin(theta) / theta) / theta**2 * W @ W
+    return np.eye(3) + b * W + c * W @ W
 
 
 def se3_exp(xi: np.ndarray) -> np.ndarray:
     """Exponential map of a twist (ω, v) ∈ R⁶ to a 4×4 rigid transform."""
     omega, v = xi[:3], xi[3:]
-    theta = float(np.linalg.norm(omega))
+    theta, a, b, c = _exp_coefficients(omega)
     W = skew(omega)
-    if theta < 1e-10:
-        R = np.eye(3) + W
-    else:
-        R = np.eye(3) + np.sin(theta) / theta * W + (1 - np.cos(theta)) / theta**2 * W @ W
     T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, _left_jacobian(omega) @ v
+    if theta < 1e-10:
+        T[:3, :3] = np.eye(3) + W
+        T[:3, 3] = (np.eye(3) + 0.5 * W) @ v
+    else:
+        WW = b * W @ W
+        T[:3, :3] = np.eye(3) + a * W + WW
+        T[:3, 3] = (np.eye(3) + b * W + c * W @ W) @ v
     return T
 
 

@@ -38,6 +38,7 @@ from slam.map import Keyframe, Map
 from slam.matcher import Matcher, NearestNeighbourMatcher
 from slam.optical_flow import Candidates, PointTracks, follow, spread_subset
 from slam.place_recognition import KeyframeDatabase
+from slam.point_to_plane import load_compiled
 from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
 from slam.tracking import FrameEstimate, Tracker, image_fixed_keypoints
 from slam.two_view import TwoViewOptions, TwoViewReconstruction, reconstruct
@@ -92,6 +93,8 @@ class Slam:
         self.matcher = matcher if matcher is not None else NearestNeighbourMatcher()
         self.vocabulary = vocabulary
         self.K = camera.K
+        if mode == "rgbd" and config.depth_odometry:
+            load_compiled()
         self.state = TrackingState.NOT_INITIALISED
         self.map: Map | None = None
         self.init_failure = "no frames yet"
