@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from slam.run_report import STILL_SHARE
+from slam.run_report import STILL_RMSE_SHARE, STILL_SHARE, Accuracy
 
 LOST_SHARE = 0.5  # a run that tracked fewer than this share of its frames counts as lost (a failure)
 
@@ -134,8 +134,7 @@ def make_cell(records: list[RunRecord]) -> Cell:
         cell.ate_rmse_mean = float(rmse.mean())
         cell.ate_rmse_std = float(rmse.std(ddof=1)) if len(rmse) > 1 else None
         cell.ate_percent_of_path = float(np.mean([100 * a["ate_rmse"] / a["path_length"] for a in scored]))
-        cell.still_runs = sum(a.get("estimated_path_length", a["path_length"]) < STILL_SHARE * a["path_length"]
-                              for a in scored)
+        cell.still_runs = sum(Accuracy(**a).held_still for a in scored)
     return cell
 
 
@@ -161,12 +160,18 @@ def _verdict(checks: list[bool]) -> str:
 
 def _loop_target(label: str, pairs: list[tuple[Cell, Cell]]) -> Target:
     """SQ2 with loop closure against --no-loop; a pair without an accepted loop differs only by chance (RANSAC
-    draws): it is shown, not scored."""
-    scored = [on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs if on.loops_accepted]
+    draws), and one where either side failed (lost, or held still) has no trajectory to correct: shown, not
+    scored."""
+    def why_not(on: Cell, off: Cell) -> str:
+        if not on.loops_accepted:
+            return " (not scored)"
+        return " (not scored: a side failed)" if on.failed or off.failed else ""
+
+    scored = [on.ate_rmse_mean < off.ate_rmse_mean for on, off in pairs if not why_not(on, off)]
     return Target(f"loop closure lowers SQ2's RMSE against --no-loop ({label})", _verdict(scored),
                   "; ".join(f"{on.scene} {on.light.upper()}: {on.ate_rmse_mean:.3f} vs {off.ate_rmse_mean:.3f} m, "
-                            f"{on.loops_accepted} loops accepted" + ("" if on.loops_accepted else " (not scored)")
-                            for on, off in pairs) or "no scored pair")
+                            f"{on.loops_accepted} loops accepted{why_not(on, off)}" for on, off in pairs)
+                  or "no scored pair")
 
 
 def targets(cells: list[Cell], ablation_frontends: list[str]) -> list[Target]:
@@ -234,7 +239,9 @@ def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list
              "Entries: ATE RMSE in metres (Sim(3)-aligned for monocular, SE(3) for RGB-D), mean ± sample std over "
              "the seeds that initialised; in brackets the share of frames tracked (mean over seeds, DNI as 0), "
              f"† when under {LOST_SHARE:.0%} (lost for most of the run); ‡ held still: the estimate covers under "
-             f"{STILL_SHARE:.0%} of the true path (it followed features fixed to the camera); DNI: no seed initialised; k/N DNI: k of N "
+             f"{STILL_SHARE:.0%} of the true path (it followed features fixed to the camera), or its RMSE is over "
+             f"{STILL_RMSE_SHARE:.0%} of that of an estimate standing at the path's centre (a monocular map that "
+             "collapsed); DNI: no seed initialised; k/N DNI: k of N "
              "seeds did not (RMSE over the rest). Preprocess: per-frame inference latency of the frontend's "
              "preprocessing, mean ± std over every frame.", ""]
     columns = [(s, l) for s in seqs for l in lights]

@@ -118,6 +118,15 @@ def path_length(traj: Trajectory) -> float:
     return float(np.linalg.norm(np.diff(traj.positions, axis=0), axis=1).sum())
 
 
+def still_rmse(gt: Trajectory) -> float:
+    """ATE RMSE of an estimate that stood still at the centre of the true positions: the score of one that
+    explains none of the motion. A Sim(3) alignment fits the stretch that moved and inflates the rest, so a
+    monocular map that collapsed (its scale shrinking a hundredfold along the run) can still post an RMSE that looks
+    like tracking; against this baseline it does not."""
+    p = gt.positions
+    return float(np.sqrt(np.mean(np.sum((p - p.mean(axis=0)) ** 2, axis=1))))
+
+
 def relative_pose_error(gt: Trajectory, t_a: float, t_b: float, S_a_b: np.ndarray,
                         max_dt: float = 0.02) -> tuple[float, float] | None:
     """How far a measured relative pose S_a_b (4×4, rigid or [s·R t]) between the poses at t_a and t_b is from the

@@ -22,12 +22,14 @@ CHI2_1D, CHI2_2D = 3.841, 5.991
 
 def visible_mask(K: np.ndarray, size: tuple[int, int], T_world_cam: np.ndarray, X: np.ndarray, normal: np.ndarray,
                  max_view_angle_deg: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points that project inside the image, in front of the camera, seen within the angle of their mean view."""
+    """Points that project inside the image, in front of the camera, seen within the angle of their mean view.
+    Scale-free, as a monocular map's unit is arbitrary and drifts: a near limit in map units (it was 0.05) hid every
+    point of a map that had shrunk below it."""
     uv, z = project(K, invert(T_world_cam), X)
     w, h = size
     ray = X - T_world_cam[:3, 3]
     cos_view = np.sum(ray * normal, axis=1) / np.maximum(np.linalg.norm(ray, axis=1), 1e-12)
-    ok = (z > 0.05) & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+    ok = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
     return ok & (cos_view >= np.cos(np.radians(max_view_angle_deg))), uv
 
 

@@ -77,7 +77,7 @@ def stage_stats(samples: dict[str, list[float]]) -> dict[str, dict[str, float]]:
 
 def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
     """ATE (Sim(3)-aligned for monocular, SE(3) for RGB-D) and RPE, or None with fewer than 3 matched poses."""
-    from slam.evaluation import ate, path_length, rpe
+    from slam.evaluation import ate, path_length, rpe, still_rmse
 
     if len(est) < 3:
         return None
@@ -90,7 +90,7 @@ def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
     s = result.stats
     return Accuracy(alignment=alignment, ate_rmse=s.rmse, ate_mean=s.mean, ate_std=s.std,
                     rpe_rmse=rel.rmse, scale=result.alignment.scale, n_poses=s.n, path_length=path_length(result.gt),
-                    estimated_path_length=path_length(result.aligned))
+                    estimated_path_length=path_length(result.aligned), still_rmse=still_rmse(result.gt))
 
 
 def loop_records(slam, gt: Trajectory | None, mode: str) -> list[LoopRecord]:

@@ -9,7 +9,8 @@ from pathlib import Path
 from datasets.atomic import atomic_write_text
 
 
-STILL_SHARE = 0.25
+STILL_SHARE = 0.25  # of the true path: an aligned estimate that covers less held still
+STILL_RMSE_SHARE = 0.3  # of a standing-still estimate's RMSE: an estimate that scores worse explains little motion
 
 
 @dataclass
@@ -25,12 +26,16 @@ class Accuracy:
     n_poses: int
     path_length: float
     estimated_path_length: float  # of the aligned estimate: near zero when the tracker held still
+    still_rmse: float = float("nan")  # ATE of an estimate standing at the centre of the true positions
 
     @property
     def held_still(self) -> bool:
-        """The estimate covers under a quarter of the true path: the tracker followed features fixed to the camera
-        (projector dots, or their residue) rather than the room, however many frames it called tracked."""
-        return self.estimated_path_length < STILL_SHARE * self.path_length
+        """The estimate explains little of the motion, however many frames it called tracked: it covers under a
+        quarter of the true path (it followed features fixed to the camera: projector dots, or their residue), or
+        its RMSE is over 0.3 of an estimate's that stood at the path's centre (a monocular map that collapsed, whose
+        scale shrank along the run until the one Sim(3) alignment inflated its jitter into a path)."""
+        return (self.estimated_path_length < STILL_SHARE * self.path_length
+                or self.ate_rmse > STILL_RMSE_SHARE * self.still_rmse)
 
 
 @dataclass
@@ -90,9 +95,12 @@ class RunReport:
         if self.accuracy is not None:
             a = self.accuracy
             text += f", ATE RMSE {a.ate_rmse:.3f} m ({a.alignment}, {a.ate_rmse / a.path_length:.1%} of path)"
-            if a.held_still:
+            if a.estimated_path_length < STILL_SHARE * a.path_length:
                 text += (f"; but the estimate moved {a.estimated_path_length:.2f} m of the true {a.path_length:.2f} m: "
                          "it held still on features fixed to the camera")
+            elif a.held_still:
+                text += (f"; but an estimate standing at the path's centre scores {a.still_rmse:.3f} m: this one "
+                         "explains little of the motion (a collapsed map)")
         return text
 
     def to_json(self) -> str:

@@ -4,7 +4,7 @@ import pytest
 
 from datasets.sim.trajectories import make_trajectory
 from datasets.trajectory import Trajectory, quaternion_to_rotation, read_tum, write_tum
-from slam.evaluation import ate, associate, relative_pose_error, rpe, umeyama
+from slam.evaluation import ate, associate, path_length, relative_pose_error, rpe, still_rmse, umeyama
 
 evo_sync = pytest.importorskip("evo.core.sync", reason="evo is a test dependency: pip install -e '.[test]'")
 from evo.core import metrics  # noqa: E402
@@ -91,3 +91,29 @@ def test_relative_pose_error_measures_a_loop_against_the_truth():
     assert rot == pytest.approx(5.0, abs=1e-4)
     assert trans == pytest.approx(np.linalg.norm(measured[:3, 3] - true[:3, 3]))
     assert relative_pose_error(gt, gt.t[-1] + 1.0, gt.t[b], true) is None  # no ground truth then
+
+
+def test_a_collapsing_monocular_map_scores_like_standing_still_and_is_called_so():
+    """A Sim(3) alignment of an estimate whose scale shrinks along the run fits the stretch that moved: its RMSE
+    is the standing-still baseline's order, where a drifting but consistent estimate's is far below it."""
+    from slam.run_report import Accuracy
+
+    gt = make_trajectory("sq1", np.zeros(2), 1.3, np.array([3, 0, 0.5]), seed=4)
+    rng = np.random.default_rng(1)
+    standing = Trajectory(gt.t, np.repeat(np.eye(4)[None], len(gt), axis=0))
+    standing.poses[:, :3, 3] += rng.normal(0, 1e-6, (len(gt), 3))
+    assert ate(gt, standing, "sim3").stats.rmse == pytest.approx(still_rmse(gt), rel=1e-2)
+
+    def accuracy(est):
+        result = ate(gt, est, "sim3")
+        return Accuracy("sim3", result.stats.rmse, 0, 0, 0, result.alignment.scale, len(est), path_length(result.gt),
+                        path_length(result.aligned), still_rmse(result.gt))
+
+    collapsing = Trajectory(gt.t, gt.poses.copy())
+    shrink = np.exp(-6 * np.arange(len(gt)) / len(gt))[:, None]  # the map's unit shrinks ~400-fold over the lap
+    steps = np.diff(gt.positions, axis=0, prepend=gt.positions[:1]) * shrink
+    collapsing.poses[:, :3, 3] = np.cumsum(steps, axis=0) + rng.normal(0, 1e-5, (len(gt), 3))
+    consistent = distorted_estimate(gt, scale=0.37)
+    collapsed = accuracy(collapsing)
+    assert collapsed.held_still and not accuracy(consistent).held_still
+    assert collapsed.estimated_path_length > 0.25 * collapsed.path_length  # the jitter, inflated: no help there

@@ -485,3 +485,20 @@ def test_tracker_latency_counts_each_stage_where_it_ran(monkeypatch):
     assert est.latency_ms["match"] >= 40.0
     assert est.latency_ms["pnp"] < 20.0
     assert set(est.latency_ms) == {"local_map", "match", "pnp", "refine", "search_local_map"}
+
+
+def test_which_points_are_visible_does_not_depend_on_the_monocular_maps_unit():
+    """A monocular map's unit is arbitrary and drifts: the same view at 1/1000 of the scale sees the same points
+    (a near limit in map units once hid every point of a map that had shrunk below it)."""
+    from slam.local_mapping import visible_mask
+
+    cam = D455_IR_640.scaled(0.5)
+    rng = np.random.default_rng(0)
+    X = rng.uniform([-2, -1.5, 1], [2, 1.5, 4], (300, 3))
+    normal = X / np.linalg.norm(X, axis=1, keepdims=True)  # the mean viewing direction
+    T = se3_exp(np.array([0.0, 0.1, 0.0, 0.2, 0.0, -0.3]))
+    ok, _ = visible_mask(cam.K, (cam.width, cam.height), T, X, normal, 60.0)
+    T_small = T.copy()
+    T_small[:3, 3] *= 1e-3
+    ok_small, _ = visible_mask(cam.K, (cam.width, cam.height), T_small, X * 1e-3, normal, 60.0)
+    assert 50 < ok.sum() < len(X) and np.array_equal(ok, ok_small)
