@@ -158,13 +158,8 @@ class LocalMapper:
         outside = self.map.obs_kf[rows][~np.isin(self.map.obs_kf[rows], window)]
         ids, counts = np.unique(outside, return_counts=True)
         fixed = ids[np.argsort(-counts, kind="stable")][: self.config.ba_max_fixed]
-        # the gauge: one held keyframe fixes it with depth, but a monocular gauge has a seventh freedom, the scale,
-        # which takes two; with one, LM wandered along it on the noisy matches of dark frames and shrank the map
-        # 3-6x a keyframe (CLEAR-IR, quick-bench SQ1 ELL). Short of that, the window's oldest keyframes are held
-        need = max((1 if self.rgbd else 2) - len(fixed), 0)
-        if need:
-            held = np.sort(window)[:need]
-            fixed, window = np.concatenate([fixed, held]), np.setdiff1d(window, held)
+        if len(fixed) == 0:  # the map's first keyframes: hold the oldest to fix the gauge
+            fixed, window = window[window == window.min()], window[window != window.min()]
         rows = rows[np.isin(self.map.obs_kf[rows], np.concatenate([window, fixed]))]
         result = bundle_adjust(self.map, self.K, window, fixed, rows, self.bundle_options)
         self.remove_outliers(result.outlier_rows)

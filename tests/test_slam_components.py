@@ -502,33 +502,3 @@ def test_which_points_are_visible_does_not_depend_on_the_monocular_maps_unit():
     T_small[:3, 3] *= 1e-3
     ok_small, _ = visible_mask(cam.K, (cam.width, cam.height), T_small, X * 1e-3, normal, 60.0)
     assert 50 < ok.sum() < len(X) and np.array_equal(ok, ok_small)
-
-
-@pytest.mark.parametrize("rgbd, held", [(False, 2), (True, 1)])
-def test_local_bundle_adjustment_holds_enough_keyframes_to_fix_the_gauge(monkeypatch, rgbd, held):
-    """A young map has no keyframe outside the window to hold. One held keyframe fixes an RGB-D gauge, but a
-    monocular one has a seventh freedom, the scale: there the two oldest are held (with one, LM wandered along the
-    scale on dark frames and shrank CLEAR-IR's map 3x a keyframe)."""
-    from slam import local_mapping
-    from slam.config import SlamConfig
-    from slam.bundle_adjustment import BundleResult
-    from slam.local_mapping import LocalMapper
-
-    rng = np.random.default_rng(0)
-    X = np.c_[rng.uniform(-2, 2, 80), rng.uniform(-1.5, 1.5, 80), rng.uniform(3, 6, 80)]
-    m = Map(64, False)
-    for k in range(3):  # three keyframes 10 cm apart that all see every point
-        T = se3_exp(np.r_[0.0, 0.0, 0.0, 0.1 * k, 0.0, 0.0])
-        kf = m.add_keyframe(k, float(k), T, Features(project(K, invert(T), X)[0].astype(np.float32),
-                                                     np.ones(80, np.float32), unit_rows(rng, 80), False, (640, 480)))
-        if k == 0:
-            ids = m.add_points(kf, np.arange(80), X)
-        else:
-            m.add_observations(kf, np.arange(80), ids)
-    calls = []
-    monkeypatch.setattr(local_mapping, "bundle_adjust",
-                        lambda map_, K_, window, fixed, rows, options: calls.append((window, fixed)) or
-                        BundleResult(len(window), 0, 0, 0.0, 0.0, np.zeros(0, np.int64)))
-    LocalMapper(m, K, SlamConfig(), NearestNeighbourMatcher(), rgbd).local_bundle_adjustment(m.keyframes[2])
-    window, fixed = calls[0]
-    assert sorted(fixed.tolist()) == list(range(held)) and sorted(window.tolist()) == list(range(held, 3))
