@@ -4,7 +4,8 @@ For frame pairs (i, i + gap) of a `slam sim` folder, each frontend's image (its 
 the simulator's clean target for clean-oracle) goes through the extractor and the L2/Hamming matcher; a match is
 correct when frame i's keypoint, moved into frame i + gap with the depth stream and the ground-truth poses, lands
 within 3 px of its partner (at the scale the keypoints were found; frontend.evaluation's depth transfer, which
-also drops points hidden in the other view), and image-fixed when it is wrong and kept its
+also drops points hidden in the other view; the correct ones' median error and how many land within 1 px say how
+well the keypoints are placed, which bounds the parallax a monocular map can measure), and image-fixed when it is wrong and kept its
 pixel (< 2 px): the projector's pattern rides with the camera. With --flow, frame i's strongest keypoints are also
 followed into frame i + gap by the SLAM's optical flow (slam/optical_flow.py, as `slam run` sets it for the
 frontend, or with --flow-window) and scored the same way. Medians over pairs, as a Markdown table. Run:
@@ -71,7 +72,8 @@ def followed_counts(image_a: np.ndarray, image_b: np.ndarray, keypoints: np.ndar
 
 
 def pair_counts(frames, cam, gt, gap: int, extractor, flow_window: int | None = None) -> np.ndarray:
-    """Per pair: keypoints, matches, correct, image-fixed wrong ones; with a `flow_window` also followed and correct."""
+    """Per pair: keypoints, matches, correct, correct within 1 px, the correct ones' median error (px at the scale
+    found), image-fixed wrong ones; with a `flow_window` also followed and correct."""
     poses = [gt.poses[np.argmin(np.abs(gt.t - t))] for t, _, _ in frames]
     feats = [extractor.extract(image) for _, image, _ in frames]
     rows = []
@@ -83,7 +85,10 @@ def pair_counts(frames, cam, gt, gap: int, extractor, flow_window: int | None = 
         i_to_j, _ = depth_transfers(cam, frames[i][2], frames[j][2], poses[i], poses[j])
         correct = correct_matches(k0, k1, m, i_to_j, CORRECT_PX / s)  # 3 px at the scale they were found
         fixed = np.linalg.norm(k1[m.index1] - k0[m.index0], axis=1) * s < FIXED_PX
-        row = (len(feats[i]), len(m), correct.sum(), (fixed & ~correct).sum())
+        landed, _ = i_to_j(k0[m.index0])
+        error = np.linalg.norm(landed - k1[m.index1], axis=1) * s  # px at the scale they were found
+        row = (len(feats[i]), len(m), correct.sum(), (correct & (error <= 1)).sum(),
+               np.median(error[correct]) if correct.any() else np.nan, (fixed & ~correct).sum())
         if flow_window is not None:
             row += followed_counts(frames[i][1], frames[j][1], feats[i].keypoints, i_to_j, s, flow_window)
         rows.append(row)
@@ -104,15 +109,18 @@ def main() -> None:
     args = p.parse_args()
     extractor = make_extractor(args.features)
     flow_columns = " followed | followed correct |" if args.flow else ""
-    print("| sequence | frontend | gap | keypoints | matches | correct | wrong, image-fixed |" + flow_columns)
-    print("| --- | --- | --- | --- | --- | --- | --- |" + " --- | --- |" * args.flow)
+    print("| sequence | frontend | gap | keypoints | matches | correct | within 1 px | error of correct, px |"
+          " wrong, image-fixed |" + flow_columns)
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |" + " --- | --- |" * args.flow)
     for seq in args.sequences:
         for frontend in args.frontends:
             frames, cam, gt = frame_images(seq, frontend, args.resize)
             window = args.flow_window or frontend_choice(frontend).flow_window
             for gap in args.gaps:
-                med = np.median(pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None), axis=0)
-                print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(f"{v:.0f}" for v in med) + " |")
+                rows = pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None)
+                med = np.nanmedian(rows, axis=0)
+                cells = [f"{v:.2f}" if k == 4 else f"{v:.0f}" for k, v in enumerate(med)]
+                print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

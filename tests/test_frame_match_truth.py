@@ -1,5 +1,5 @@
 """bench.frame_match_truth: matches are scored against depth and the true poses; a pattern that keeps its pixel is
-counted as image-fixed, not as correct."""
+counted as image-fixed, not as correct; the correct matches' error measures how well the keypoints are placed."""
 import cv2
 import numpy as np
 
@@ -25,12 +25,19 @@ def test_a_sideways_step_over_a_wall_is_correct_and_a_painted_pattern_is_image_f
     poses[1, 0, 3] = shift * z / cam.fx
     gt = Trajectory(np.array([0.0, 0.1]), poses)
     frames = [(0.0, images[0], depth), (0.1, images[1], depth)]
-    (n_kp, n_matches, correct, fixed), = pair_counts(frames, cam, gt, 1, make_extractor("orb"))
+    (n_kp, n_matches, correct, within_1px, error, fixed), = pair_counts(frames, cam, gt, 1, make_extractor("orb"))
     assert n_matches > 50 and correct > 0.5 * n_matches and fixed > 10
     assert correct + fixed <= n_matches
+    assert within_1px > 0.6 * correct and error < 1.0  # sharp texture: the keypoints land where the truth puts them
+    # truth that puts the wall 2 px off: the same matches stay correct (3 px) but no longer land within 1 px
+    off = poses.copy()
+    off[1, 0, 3] = (shift + 2) * z / cam.fx
+    (_, _, off_correct, off_within_1px, off_error, _), = pair_counts(frames, cam, Trajectory(gt.t, off), 1,
+                                                                     make_extractor("orb"))
+    assert off_correct > 0.7 * correct and off_within_1px < 0.2 * off_correct and 1.5 < off_error < 2.5
     # with the poses swapped for a standstill the wall's matches are no longer correct
-    (_, _, still_correct, _), = pair_counts(frames, cam, Trajectory(gt.t, np.stack([np.eye(4)] * 2)), 1,
-                                           make_extractor("orb"))
+    (_, _, still_correct, _, _, _), = pair_counts(frames, cam, Trajectory(gt.t, np.stack([np.eye(4)] * 2)), 1,
+                                                  make_extractor("orb"))
     assert still_correct <= fixed + 5 and still_correct < 0.3 * correct
 
 
@@ -45,9 +52,9 @@ def test_the_flow_follows_the_wall_and_drops_the_pattern_that_kept_its_pixel():
     poses[1, 0, 3] = shift * z / cam.fx
     frames = [(0.0, images[0], depth), (0.1, images[1], depth)]
     row, = pair_counts(frames, cam, Trajectory(np.array([0.0, 0.1]), poses), 1, make_extractor("orb"), flow_window=21)
-    followed, correct = row[4], row[5]
+    followed, correct = row[6], row[7]
     assert followed > 100 and correct > 0.9 * followed
     still = [(0.0, images[0], depth), (0.1, images[0].copy(), depth)]
     row, = pair_counts(still, cam, Trajectory(np.array([0.0, 0.1]), np.stack([np.eye(4)] * 2)), 1,
                        make_extractor("orb"), flow_window=21)
-    assert row[4] == 0  # nothing moved: every track kept its pixel and is dropped
+    assert row[6] == 0  # nothing moved: every track kept its pixel and is dropped
