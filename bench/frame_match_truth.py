@@ -5,7 +5,9 @@ the simulator's clean target for clean-oracle) goes through the extractor and th
 correct when frame i's keypoint, moved into frame i + gap with the depth stream and the ground-truth poses, lands
 within 3 px of its partner (at the scale the keypoints were found; frontend.evaluation's depth transfer, which
 also drops points hidden in the other view; the correct ones' median error and how many land within 1 px say how
-well the keypoints are placed, which bounds the parallax a monocular map can measure), and image-fixed when it is wrong and kept its
+well the keypoints are placed, which bounds the parallax a monocular map can measure, and `motion kept` how much
+of the scene's image motion the matches show: under 1 when the output lags the scene, held back by what rides with
+the camera), and image-fixed when it is wrong and kept its
 pixel (< 2 px): the projector's pattern rides with the camera. With --flow, frame i's strongest keypoints are also
 followed into frame i + gap by the SLAM's optical flow (slam/optical_flow.py, as `slam run` sets it for the
 frontend, or with --flow-window) and scored the same way. Medians over pairs, as a Markdown table. Run:
@@ -32,6 +34,8 @@ from slam.optical_flow import follow
 from slam.pipeline import ORACLE_FRONTEND
 
 FIXED_PX = 2.0
+MOTION_PX = (2.0, 8.0)  # motion_kept: true image motions in this range (px at the scale found), a straight's
+KEPT_SHARE = 0.6  # motion_kept: matches ending within this share of the true motion's length of its end
 FLOW_KEYPOINTS = 300
 
 
@@ -71,9 +75,26 @@ def followed_counts(image_a: np.ndarray, image_b: np.ndarray, keypoints: np.ndar
     return len(idx), int(correct.sum())
 
 
+def motion_kept(start: np.ndarray, matched: np.ndarray, true_end: np.ndarray, seen: np.ndarray) -> float:
+    """Median share of the true image motion that the matched keypoints show along it, over small motions
+    (MOTION_PX: a straight's steps; the turns' 15-60 px jump whatever holds a keypoint back and keep ~1.00). A match
+    counts when it ends within KEPT_SHARE of the true motion's length from the true end: a window symmetric about a
+    match that moved exactly as the scene did, so selection alone does not pull the median either way (the clean
+    target scores 1.00). NaN without such matches."""
+    true = true_end - start
+    length = np.linalg.norm(true, axis=1)
+    keep = (seen & (length >= MOTION_PX[0]) & (length <= MOTION_PX[1])
+            & (np.linalg.norm(matched - true_end, axis=1) < KEPT_SHARE * length))
+    if not keep.any():
+        return float("nan")
+    along = np.sum((matched - start)[keep] * true[keep], axis=1) / length[keep] ** 2
+    return float(np.median(along))
+
+
 def pair_counts(frames, cam, gt, gap: int, extractor, flow_window: int | None = None) -> np.ndarray:
     """Per pair: keypoints, matches, correct, correct within 1 px, the correct ones' median error (px at the scale
-    found), image-fixed wrong ones; with a `flow_window` also followed and correct."""
+    found), the share of the scene's motion the matches show (motion_kept), image-fixed wrong ones; with a
+    `flow_window` also followed and correct."""
     poses = [gt.poses[np.argmin(np.abs(gt.t - t))] for t, _, _ in frames]
     feats = [extractor.extract(image) for _, image, _ in frames]
     rows = []
@@ -85,10 +106,11 @@ def pair_counts(frames, cam, gt, gap: int, extractor, flow_window: int | None = 
         i_to_j, _ = depth_transfers(cam, frames[i][2], frames[j][2], poses[i], poses[j])
         correct = correct_matches(k0, k1, m, i_to_j, CORRECT_PX / s)  # 3 px at the scale they were found
         fixed = np.linalg.norm(k1[m.index1] - k0[m.index0], axis=1) * s < FIXED_PX
-        landed, _ = i_to_j(k0[m.index0])
+        landed, seen = i_to_j(k0[m.index0])
         error = np.linalg.norm(landed - k1[m.index1], axis=1) * s  # px at the scale they were found
         row = (len(feats[i]), len(m), correct.sum(), (correct & (error <= 1)).sum(),
-               np.median(error[correct]) if correct.any() else np.nan, (fixed & ~correct).sum())
+               np.median(error[correct]) if correct.any() else np.nan,
+               motion_kept(k0[m.index0] * s, k1[m.index1] * s, landed * s, seen), (fixed & ~correct).sum())
         if flow_window is not None:
             row += followed_counts(frames[i][1], frames[j][1], feats[i].keypoints, i_to_j, s, flow_window)
         rows.append(row)
@@ -110,8 +132,8 @@ def main() -> None:
     extractor = make_extractor(args.features)
     flow_columns = " followed | followed correct |" if args.flow else ""
     print("| sequence | frontend | gap | keypoints | matches | correct | within 1 px | error of correct, px |"
-          " wrong, image-fixed |" + flow_columns)
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |" + " --- | --- |" * args.flow)
+          " motion kept (2-8 px) | wrong, image-fixed |" + flow_columns)
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |" + " --- | --- |" * args.flow)
     for seq in args.sequences:
         for frontend in args.frontends:
             frames, cam, gt = frame_images(seq, frontend, args.resize)
@@ -119,7 +141,7 @@ def main() -> None:
             for gap in args.gaps:
                 rows = pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None)
                 med = np.nanmedian(rows, axis=0)
-                cells = [f"{v:.2f}" if k == 4 else f"{v:.0f}" for k, v in enumerate(med)]
+                cells = [f"{v:.2f}" if k in (4, 5) else f"{v:.0f}" for k, v in enumerate(med)]
                 print(f"| {seq.name} | {frontend} | {gap} | " + " | ".join(cells) + " |")
 
 
