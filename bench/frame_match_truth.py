@@ -104,10 +104,10 @@ def pair_counts(frames, cam, gt, gap: int, extractor, flow_window: int | None = 
         m = match_features(feats[i], feats[j])
         k0, k1 = feats[i].keypoints / s, feats[j].keypoints / s  # in IR1's full-size pixels, where depth is
         i_to_j, _ = depth_transfers(cam, frames[i][2], frames[j][2], poses[i], poses[j])
-        correct = correct_matches(k0, k1, m, i_to_j, CORRECT_PX / s)  # 3 px at the scale they were found
-        fixed = np.linalg.norm(k1[m.index1] - k0[m.index0], axis=1) * s < FIXED_PX
         landed, seen = i_to_j(k0[m.index0])
         error = np.linalg.norm(landed - k1[m.index1], axis=1) * s  # px at the scale they were found
+        correct = seen & (error <= CORRECT_PX)  # frontend.evaluation.correct_matches, at the scale found
+        fixed = np.linalg.norm(k1[m.index1] - k0[m.index0], axis=1) * s < FIXED_PX
         row = (len(feats[i]), len(m), correct.sum(), (correct & (error <= 1)).sum(),
                np.median(error[correct]) if correct.any() else np.nan,
                motion_kept(k0[m.index0] * s, k1[m.index1] * s, landed * s, seen), (fixed & ~correct).sum())
