@@ -12,7 +12,7 @@ pixel (< 2 px): the projector's pattern rides with the camera. With --flow, fram
 followed into frame i + gap by the SLAM's optical flow (slam/optical_flow.py, as `slam run` sets it for the
 frontend, or with --flow-window) and scored the same way. Medians over pairs, as a Markdown table. Run:
     python -m bench.frame_match_truth SEQ_DIR [SEQ_DIR ...] [--frontends clear-ir clean-oracle] [--gaps 1 3] \
-        [--flow [--flow-window PX]]
+        [--flow [--flow-window PX]] [--weights FILE]
 """
 from __future__ import annotations
 
@@ -39,12 +39,13 @@ KEPT_SHARE = 0.6  # motion_kept: matches ending within this share of the true mo
 FLOW_KEYPOINTS = 300
 
 
-def frame_images(seq: Path, frontend: str, scale: float | None):
-    """(t, image at the frontend's scale, depth in metres at full size) of every frame, and the IR1 camera."""
+def frame_images(seq: Path, frontend: str, scale: float | None, weights: Path | None = None):
+    """(t, image at the frontend's scale, depth in metres at full size) of every frame, and the IR1 camera;
+    `weights`: a learned frontend's denoiser weights (default: the shipped file)."""
     oracle = frontend == ORACLE_FRONTEND
     choice = frontend_choice(frontend)
     s = choice.scale if scale is None else scale
-    denoiser = None if oracle else make_denoiser(choice.denoiser)
+    denoiser = None if oracle else make_denoiser(choice.denoiser, weights)
     truth = TruthReader(seq / "truth") if oracle else None
     out = []
     with open_recording(seq / "seq.bag") as rec:
@@ -124,6 +125,8 @@ def main() -> None:
     p.add_argument("--resize", type=float, default=None, help="image scale (default: each frontend's own)")
     p.add_argument("--gaps", nargs="+", type=int, default=[1, 3])
     p.add_argument("--features", default="orb")
+    p.add_argument("--weights", type=Path, default=None,
+                   help="denoiser weights of the learned frontend (default: the shipped file)")
     p.add_argument("--flow", action="store_true",
                    help=f"also follow the {FLOW_KEYPOINTS} strongest keypoints by the SLAM's optical flow")
     p.add_argument("--flow-window", type=int, default=None,
@@ -136,7 +139,8 @@ def main() -> None:
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |" + " --- | --- |" * args.flow)
     for seq in args.sequences:
         for frontend in args.frontends:
-            frames, cam, gt = frame_images(seq, frontend, args.resize)
+            weights = None if frontend == ORACLE_FRONTEND else args.weights
+            frames, cam, gt = frame_images(seq, frontend, args.resize, weights)
             window = args.flow_window or frontend_choice(frontend).flow_window
             for gap in args.gaps:
                 rows = pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None)

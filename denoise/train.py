@@ -35,7 +35,8 @@ from datasets.errors import InputError
 from denoise.augment import AugmentConfig
 from denoise.loss import DenoiseLoss, DenoiseLossConfig
 from denoise.loss_curve import write_loss_curve
-from denoise.train_data import CropDataset, Sequence, load_sources
+from denoise.temporal import temporal_consistency
+from denoise.train_data import CropDataset, Sequence, TemporalCropDataset, load_sources, load_temporal_sources
 from denoise.weights import MODELS, build_model, load_weights, read_torch_file, save_weights
 from denoise.zero_dce import ZeroReferenceLoss
 
@@ -66,6 +67,8 @@ class TrainConfig:
     init_weights: str | None = None  # start from these weights (fine-tuning) with a fresh optimiser and schedule
     stop_after: int | None = None  # end this invocation after this many epochs in all (the schedule still spans
     # `epochs`): CPU training in chunks, continued later with resume
+    temporal_weight: float = 0.0  # clear-ir/unet: weight of denoise.temporal's term (> 0: train on consecutive
+    # frames with ground-truth poses; validation stays the plain loss, comparable across runs)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     loss: DenoiseLossConfig = field(default_factory=DenoiseLossConfig)
 
@@ -116,15 +119,24 @@ def _average(ctx: _Distributed, total: float, count: int) -> float:
 
 
 class _Objective(nn.Module):
-    """The training loss of a batch for one kind of model."""
+    """The training loss of a batch for one kind of model; a batch of consecutive frames (TemporalCropDataset) adds
+    the temporal term to the mean of both frames' losses."""
 
-    def __init__(self, model_name: str, loss_config: DenoiseLossConfig):
+    def __init__(self, model_name: str, loss_config: DenoiseLossConfig, temporal_weight: float = 0.0):
         super().__init__()
         self.paired = model_name in PAIRED_MODELS
         self.loss = DenoiseLoss(loss_config) if self.paired else ZeroReferenceLoss()
+        self.temporal_weight = temporal_weight
 
     def forward(self, model: nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         x = batch["input"]
+        if self.paired and "input_next" in batch:
+            pred, pred_next = model(torch.cat([x, batch["input_next"]])).chunk(2)
+            supervised = 0.5 * (self.loss(pred, batch["target"], batch["mask"])
+                                + self.loss(pred_next, batch["target_next"], batch["mask_next"]))
+            return supervised + self.temporal_weight * temporal_consistency(
+                pred, pred_next, batch["target"], batch["target_next"], batch["mask_next"], batch["grid"],
+                batch["valid"])
         if self.paired:
             return self.loss(model(x), batch["target"], batch["mask"])
         enhanced, curves = model(x)
@@ -179,6 +191,9 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
             raise InputError(f"{flag} {value}: must be at least 1")
     if not 0 < config.image_scale <= 1:
         raise InputError(f"--image-scale {config.image_scale}: expected a scale in (0, 1]")
+    if config.temporal_weight < 0 or (config.temporal_weight > 0 and config.model not in PAIRED_MODELS):
+        raise InputError(f"--temporal-weight {config.temporal_weight}: a weight >= 0, for "
+                         f"{' or '.join(PAIRED_MODELS)} only")
     checkpoint_path = Path(config.out_dir) / CHECKPOINT
     if checkpoint_path.exists() and not config.resume:
         raise InputError(f"{checkpoint_path}: a training run is already here; pass --resume or choose another --out")
@@ -211,9 +226,14 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean)
         exposure = config.exposure_mean
     net = net.to(ctx.device)
-    train_set = CropDataset([s for q in train_sequences
-                             for s in load_sources(q, paired, config.every, exposure, config.image_scale)],
-                            config.crop, config.seed, config.augment, config.crops_per_frame)
+    if config.temporal_weight > 0:
+        train_set = TemporalCropDataset([s for q in train_sequences
+                                         for s in load_temporal_sources(q, config.every, exposure, config.image_scale)],
+                                        config.crop, config.seed, config.augment, config.crops_per_frame)
+    else:
+        train_set = CropDataset([s for q in train_sequences
+                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale)],
+                                config.crop, config.seed, config.augment, config.crops_per_frame)
     val_set = CropDataset([s for q in val_sequences
                            for s in load_sources(q, paired, config.every, exposure, config.image_scale)],
                           config.crop, config.seed, None, config.crops_per_frame)
@@ -226,7 +246,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
                          "lower --batch-size or raise --crops-per-frame")
 
     model = DistributedDataParallel(net) if ctx.world > 1 else net
-    objective = _Objective(config.model, config.loss).to(ctx.device)
+    objective = _Objective(config.model, config.loss, config.temporal_weight).to(ctx.device)
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=config.epochs * len(loader),
                                                            eta_min=config.min_lr)

@@ -55,6 +55,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-weights", default=None, metavar="FILE",
                         help="fine-tune: start from these weights of the same model (e.g. the shipped file) with a "
                              "fresh optimiser and learning-rate schedule")
+    parser.add_argument("--temporal-weight", type=float, default=d.temporal_weight, metavar="W",
+                        help="clear-ir/unet: weight of the temporal term (the output's error must move with the "
+                             "scene between consecutive frames; needs ground-truth poses: groundtruth.tum beside "
+                             "each simulator bag); 0: off")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
                         help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
@@ -84,7 +88,11 @@ def _sequence(item: TrainingInput) -> Sequence:
         finally:
             recording.close()
 
-    return Sequence(item.name, recording.rig, frames)
+    def ground_truth():
+        with open_recording(item.recording) as again:
+            return again.ground_truth
+
+    return Sequence(item.name, recording.rig, frames, ground_truth)
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -105,7 +113,7 @@ def training_config(args: argparse.Namespace) -> TrainConfig:
         model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
         crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
         device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
-        image_scale=args.image_scale, stop_after=args.stop_after,
+        image_scale=args.image_scale, stop_after=args.stop_after, temporal_weight=args.temporal_weight,
         loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,
                                perceptual_weights=args.perceptual_weights),
     )

@@ -3,7 +3,8 @@
 A sequence is one recording (a bag, or a simulator output folder). The validation split is made of whole
 sequences, so no frame of a validation sequence, nor its neighbour, is ever seen in training. Crops are drawn from
 an RNG seeded by (seed, epoch, index): the same sample on every run, every worker and every rank, with no RNG state
-to carry across a resume.
+to carry across a resume. The temporal term (denoise.temporal) trains on consecutive frames instead: a crop of one
+frame, the crop of the next that holds where its pixels land, and that landing.
 """
 from __future__ import annotations
 
@@ -18,9 +19,11 @@ from torch.utils.data import Dataset
 from datasets.camera import Rig
 from datasets.errors import InputError
 from datasets.frame import Frame
-from datasets.pairs import pairs_from_frames
+from datasets.pairs import build_pair, pairs_from_frames
+from datasets.trajectory import Trajectory
 from denoise.augment import AugmentConfig, crop_transform, warp_crop, warp_mask
 from denoise.exposure import exposure_gain
+from denoise.temporal import pixel_grid, scene_flow
 
 MIN_VALID_FRACTION = 0.3  # a crop is redrawn (a few times) while less of it has a target
 REDRAWS = 5
@@ -33,6 +36,7 @@ class Sequence:
     name: str
     rig: Rig
     frames: Callable[[], Iterable[Frame]]
+    ground_truth: Callable[[], Trajectory | None] = lambda: None  # T_world_cam of IR1, for the temporal term
 
 
 @dataclass
@@ -88,12 +92,73 @@ def load_sources(sequence: Sequence, paired: bool, every: int = 1,
     return sources
 
 
-class CropDataset(Dataset):
-    """`crops_per_frame` crops of every source per epoch; augmented when `augment` is given, else plain crops at
-    fixed positions (validation). Items: {"input": (C,h,w), "target": (1,h,w), "mask": (1,h,w)} float32 in [0, 1];
-    sources without a target give zero target and mask."""
+@dataclass
+class TemporalSource:
+    """Two consecutive frames and where each pixel of the first lands in the second (H×W×2 pixels, H×W bool)."""
 
-    def __init__(self, sources: list[CropSource], crop: int, seed: int, augment: AugmentConfig | None,
+    first: CropSource
+    second: CropSource
+    landing: np.ndarray
+    valid: np.ndarray
+
+
+POSE_MATCH_S = 1e-3  # a frame's ground-truth pose is the one stamped within this of it
+
+
+def _pose_at(truth: Trajectory, t: float, name: str) -> np.ndarray:
+    i = int(np.argmin(np.abs(truth.t - t)))
+    if abs(truth.t[i] - t) > POSE_MATCH_S:
+        raise InputError(f"{name}: no ground-truth pose within {POSE_MATCH_S * 1e3:g} ms of the frame at {t:.3f} s")
+    return truth.poses[i]
+
+
+def _scaled_landing(landing: np.ndarray, valid: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """The landing of the resized image's pixels: each full-size landing in resized pixels, area-averaged; valid
+    where every pixel averaged was."""
+    if scale == 1.0:
+        return landing, valid
+    return _scaled((landing + 0.5) * scale - 0.5, scale), _scaled_mask(valid, scale)
+
+
+def load_temporal_sources(sequence: Sequence, every: int = 1, exposure_mean: float | None = None,
+                          image_scale: float = 1.0) -> list[TemporalSource]:
+    """Every `every`-th usable frame (emitter on, depth, colour) with the usable frame after it, as training pairs
+    with the first's landing in the second by its depth and the sequence's ground-truth poses."""
+    truth = sequence.ground_truth()
+    if truth is None:
+        raise InputError(f"{sequence.name}: the temporal term needs ground-truth poses (a /ground_truth/pose topic "
+                         "or groundtruth.tum beside the bag)")
+    camera = sequence.rig.ir1
+    scale_m = sequence.rig.depth_scale
+    sources, previous, usable = [], None, 0
+    for frame in sequence.frames():
+        pair = build_pair(frame, sequence.rig)
+        if pair is None:
+            continue
+        usable += 1
+        if previous is not None:
+            first_frame, first_pair = previous
+            T_next_cam = np.linalg.inv(_pose_at(truth, frame.t, sequence.name)) @ _pose_at(truth, first_frame.t,
+                                                                                        sequence.name)
+            landing, valid = scene_flow(first_frame.depth * scale_m, frame.depth * scale_m, camera, T_next_cam)
+            landing, valid = _scaled_landing(landing, valid, image_scale)
+            crops = []
+            for p in (first_pair, pair):
+                ir = _scaled(p.ir, image_scale)
+                crops.append(CropSource(ir, _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale),
+                                        exposure_gain(ir, exposure_mean)))
+            sources.append(TemporalSource(crops[0], crops[1], landing, valid & crops[0].mask))
+        previous = (frame, pair) if (usable - 1) % every == 0 else None
+    if not sources:
+        raise InputError(f"{sequence.name}: no two consecutive emitter-on frames with depth and colour for the "
+                         "temporal term")
+    return sources
+
+
+class _SeededCrops(Dataset):
+    """`crops_per_frame` crops of every source per epoch, each drawn from an RNG of (seed, epoch, index)."""
+
+    def __init__(self, sources: list, crop: int, seed: int, augment: AugmentConfig | None,
                  crops_per_frame: int = 1):
         self.sources = sources
         self.crop = crop
@@ -107,6 +172,50 @@ class CropDataset(Dataset):
 
     def __len__(self) -> int:
         return len(self.sources) * self.crops_per_frame
+
+
+class TemporalCropDataset(_SeededCrops):
+    """`crops_per_frame` crops of every consecutive pair per epoch: a plain crop of the first frame at a random
+    position, the crop of the second centred on where its pixels land, and the landing as a grid_sample grid.
+    Only the brightness gain is augmented (one for both frames): a rotation or flip would have to move the landing
+    too. Items: CropDataset's keys for the first frame, the same with `_next` for the second, "grid" (h×w×2) and
+    "valid" (1×h×w)."""
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        source = self.sources[index // self.crops_per_frame]
+        rng = np.random.default_rng([self.seed, self.epoch, index])
+        c = self.crop
+        h, w = source.first.input.shape[:2]
+        if h < c or w < c:
+            raise InputError(f"--crop {c}: larger than the {w}×{h} training frames")
+        for _ in range(REDRAWS):
+            x0, y0 = int(rng.integers(0, w - c + 1)), int(rng.integers(0, h - c + 1))
+            valid = source.valid[y0:y0 + c, x0:x0 + c]
+            if valid.mean() >= MIN_VALID_FRACTION:
+                break
+        landing = source.landing[y0:y0 + c, x0:x0 + c]
+        centre = np.median(landing[valid], axis=0) if valid.any() else np.array([x0, y0]) + c / 2
+        x1 = int(np.clip(np.rint(centre[0] - c / 2), 0, w - c))
+        y1 = int(np.clip(np.rint(centre[1] - c / 2), 0, h - c))
+        landing = landing - np.array([x1, y1], np.float32)
+        valid = valid & np.all((landing >= 0) & (landing <= c - 1), axis=2)
+        gain = float(rng.uniform(*self.augment.brightness))
+        item = {"grid": torch.from_numpy(pixel_grid(landing, c)),
+                "valid": torch.from_numpy(valid[None].astype(np.float32))}
+        for suffix, src, x, y in (("", source.first, x0, y0), ("_next", source.second, x1, y1)):
+            window = (slice(y, y + c), slice(x, x + c))
+            item["input" + suffix] = torch.from_numpy(
+                np.clip(src.input[window].astype(np.float32)[None] / 255.0 * (gain * src.gain), 0.0, 1.0))
+            item["target" + suffix] = torch.from_numpy(
+                np.clip(src.target[window].astype(np.float32)[None] / 255.0 * gain, 0.0, 1.0))
+            item["mask" + suffix] = torch.from_numpy(src.mask[window][None].astype(np.float32))
+        return item
+
+
+class CropDataset(_SeededCrops):
+    """`crops_per_frame` crops of every source per epoch; augmented when `augment` is given, else plain crops at
+    fixed positions (validation). Items: {"input": (C,h,w), "target": (1,h,w), "mask": (1,h,w)} float32 in [0, 1];
+    sources without a target give zero target and mask."""
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         source = self.sources[index // self.crops_per_frame]

@@ -33,7 +33,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from tqdm import tqdm
@@ -85,6 +85,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-oracle", action="store_true",
                    help=f"leave out the {ORACLE_FRONTEND} row (SLAM on the simulator's clean target: the ceiling)")
     p.add_argument("--sequences", type=Path, default=None, help="rendered-sequence cache (default OUT/sequences)")
+    p.add_argument("--weights", nargs="+", default=[], metavar="MODEL=FILE",
+                   help="a learned denoiser's weights instead of the shipped file, e.g. clear-ir=runs/ft/clear-ir.pt "
+                        "(candidate weights scored before they are shipped)")
 
 
 @dataclass(frozen=True)
@@ -103,6 +106,22 @@ class Settings:
     oracle: bool  # add the ORACLE_FRONTEND row (and its ablations)
     run: RunOptions  # the options of the frontend rows (frontend filled per run)
     quick: bool
+    weights: dict[str, Path] = field(default_factory=dict)  # learned denoiser → weights file (default: shipped)
+
+
+def parse_weights(items: list[str]) -> dict[str, Path]:
+    """--weights MODEL=FILE ... → {model: file}, each model learned and each file present."""
+    from denoise.weights import MODELS
+
+    out = {}
+    for item in items:
+        model, sep, file = item.partition("=")
+        if not sep or model not in MODELS or not file:
+            raise InputError(f"--weights {item!r}: expected MODEL=FILE with MODEL one of {', '.join(MODELS)}")
+        if not Path(file).is_file():
+            raise InputError(f"--weights {item!r}: {file} not found")
+        out[model] = Path(file)
+    return out
 
 
 def settings_from(args: argparse.Namespace) -> Settings:
@@ -119,7 +138,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
         ablation_lights=[] if args.no_ablations else [l for l in (preset["ablation_lights"] or args.lights)
                                                        if l in args.lights],
         oracle=not args.no_oracle, run=RunOptions(features=args.features, mode=args.mode, resize=pick("resize"), threads=args.threads),
-        quick=args.quick)
+        quick=args.quick, weights=parse_weights(args.weights))
     if settings.seeds < 1:
         raise InputError(f"--seeds must be >= 1, got {settings.seeds}")
     if settings.decimate < 1:
@@ -290,23 +309,25 @@ def finished(run_dir: Path, record: dict) -> dict | None:
 @dataclass
 class Preprocessing:
     denoiser: object  # a denoise.base.Denoiser
-    weights_sha256: str | None  # of the shipped weights file, for learned methods
+    weights_sha256: str | None  # of the weights file (shipped or --weights), for learned methods
 
 
-def build_denoisers(frontends: list[str]) -> tuple[dict[str, Preprocessing], dict[str, str]]:
-    """Each frontend's preprocessing, built once; frontends that cannot run map to the reason instead."""
+def build_denoisers(frontends: list[str], weights: dict[str, Path] | None = None
+                    ) -> tuple[dict[str, Preprocessing], dict[str, str]]:
+    """Each frontend's preprocessing, built once (learned ones from `weights` where it names them, else the shipped
+    file); frontends that cannot run map to the reason instead."""
     from denoise.registry import make_denoiser
     from denoise.weights import MODELS, default_weights_path
 
     built, skipped = {}, {}
     for f in dict.fromkeys(frontends):
         name = frontend_choice(f).denoiser
-        path = default_weights_path(name) if name in MODELS else None
+        path = ((weights or {}).get(name) or default_weights_path(name)) if name in MODELS else None
         if path is not None and not path.is_file():
             skipped[f] = f"no weights: {path} not found (train with `slam train-denoiser --model {name}`)"
             continue
         try:
-            denoiser = make_denoiser(name)
+            denoiser = make_denoiser(name, path)
         except InputError as e:
             skipped[f] = f"unusable weights: {e}"
             continue
@@ -375,7 +396,9 @@ def _header(settings: Settings, argv: list[str], wall_s: float, counts: dict, lo
             f"Settings: features `{r.features}`, mode `{r.mode}`, images {images}, sequences at {fps:g} fps "
             f"(`slam sim --decimate {settings.decimate}`{frames}), seeds 0..{settings.seeds - 1} (`slam sim --seed`: "
             f"dot pattern, frame noise and vibration), torch threads {r.threads}."
-            + "".join(f" {f} weights sha256 {sha[:12]}." for f, sha in weights.items())]
+            + "".join(f" {f} weights sha256 {sha[:12]}"
+                      + (f" ({settings.weights[frontend_choice(f).denoiser]}, not the shipped file)."
+                         if frontend_choice(f).denoiser in settings.weights else ".") for f, sha in weights.items())]
 
 
 def execute(settings: Settings, planned_runs: list[PlannedRun], preprocessing: dict[str, Preprocessing],
@@ -444,7 +467,7 @@ def _execute_sequence(settings: Settings, planned_runs: list[PlannedRun]) -> tup
     import torch
 
     torch.set_num_threads(settings.run.threads)
-    preprocessing, skipped = build_denoisers([p.frontend for p in planned_runs])
+    preprocessing, skipped = build_denoisers([p.frontend for p in planned_runs], settings.weights)
     counts = {"runs_run": 0, "runs_reused": 0, "sequences_rendered": 0, "sequences_reused": 0, "interrupted": False}
     quiet = tqdm(total=len(planned_runs), disable=True)  # the parent's bar counts the runs
     return execute(settings, planned_runs, preprocessing, skipped, counts, quiet), counts
@@ -495,7 +518,8 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(settings.run.threads)
     settings.out.mkdir(parents=True, exist_ok=True)
     preprocessing, skipped = build_denoisers(settings.frontends + ([ORACLE_FRONTEND] if settings.oracle else [])
-                                             + ([settings.ablation_frontend] if settings.ablation_lights else []))
+                                             + ([settings.ablation_frontend] if settings.ablation_lights else []),
+                                             settings.weights)
     counts = {"runs_run": 0, "runs_reused": 0, "sequences_rendered": 0, "sequences_reused": 0, "interrupted": False}
     if args.jobs > 1:
         records = execute_parallel(settings, args.jobs, counts)

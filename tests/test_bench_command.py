@@ -1,12 +1,14 @@
 """`slam bench`: the table pools seeds honestly (DNI, lost, skipped), matches the per-run reports, and resumes."""
 import argparse
 import csv
+import hashlib
 import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+import torch
 
 import slam.cli
 from datasets.trajectory import Trajectory
@@ -272,8 +274,25 @@ def test_jobs_run_the_sequences_in_worker_processes_with_the_serial_results(tmp_
     (["--max-frames", "2"], "--max-frames"),
     (["--resize", "0"], "--resize"),
     (["--jobs", "0"], "--jobs"),
+    (["--weights", "clear-ir=no-such.pt"], "--weights 'clear-ir=no-such.pt': no-such.pt not found"),
+    (["--weights", "clahe=x.pt"], "--weights 'clahe=x.pt': expected MODEL=FILE"),
 ])
 def test_bad_flags_are_one_line_exit_2(tmp_path, capsys, argv, message):
     assert slam.cli.main(["bench", "--out", str(tmp_path / "b"), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_weights_flag_scores_candidate_weights_instead_of_the_shipped_file(tmp_path):
+    from denoise.weights import build_model, default_weights_path, save_weights
+    from slam.bench_command import build_denoisers
+
+    torch.manual_seed(0)
+    candidate = tmp_path / "candidate.pt"
+    sha = save_weights(candidate, "clear-ir", build_model("clear-ir"))
+    built, skipped = build_denoisers(["clear-ir", "raw-ir"], {"clear-ir": candidate})
+    assert not skipped and built["clear-ir"].weights_sha256 == sha and built["raw-ir"].weights_sha256 is None
+    shipped, _ = build_denoisers(["clear-ir"])
+    assert shipped["clear-ir"].weights_sha256 == hashlib.sha256(default_weights_path("clear-ir").read_bytes()).hexdigest()
+    frame = np.random.default_rng(0).integers(0, 255, (48, 64), dtype=np.uint8)
+    assert not np.array_equal(built["clear-ir"].denoiser(frame), shipped["clear-ir"].denoiser(frame))
