@@ -106,10 +106,10 @@ class Settings:
     oracle: bool  # add the ORACLE_FRONTEND row (and its ablations)
     run: RunOptions  # the options of the frontend rows (frontend filled per run)
     quick: bool
-    weights: dict[str, Path] = field(default_factory=dict)  # learned denoiser → weights file (default: shipped)
+    weights: dict[str, str] = field(default_factory=dict)  # learned denoiser → weights file (default: shipped)
 
 
-def parse_weights(items: list[str]) -> dict[str, Path]:
+def parse_weights(items: list[str]) -> dict[str, str]:
     """--weights MODEL=FILE ... → {model: file}, each model learned and each file present."""
     from denoise.weights import MODELS
 
@@ -120,7 +120,7 @@ def parse_weights(items: list[str]) -> dict[str, Path]:
             raise InputError(f"--weights {item!r}: expected MODEL=FILE with MODEL one of {', '.join(MODELS)}")
         if not Path(file).is_file():
             raise InputError(f"--weights {item!r}: {file} not found")
-        out[model] = Path(file)
+        out[model] = file
     return out
 
 
@@ -312,7 +312,7 @@ class Preprocessing:
     weights_sha256: str | None  # of the weights file (shipped or --weights), for learned methods
 
 
-def build_denoisers(frontends: list[str], weights: dict[str, Path] | None = None
+def build_denoisers(frontends: list[str], weights: dict[str, str] | None = None
                     ) -> tuple[dict[str, Preprocessing], dict[str, str]]:
     """Each frontend's preprocessing, built once (learned ones from `weights` where it names them, else the shipped
     file); frontends that cannot run map to the reason instead."""
@@ -322,7 +322,7 @@ def build_denoisers(frontends: list[str], weights: dict[str, Path] | None = None
     built, skipped = {}, {}
     for f in dict.fromkeys(frontends):
         name = frontend_choice(f).denoiser
-        path = ((weights or {}).get(name) or default_weights_path(name)) if name in MODELS else None
+        path = Path((weights or {}).get(name) or default_weights_path(name)) if name in MODELS else None
         if path is not None and not path.is_file():
             skipped[f] = f"no weights: {path} not found (train with `slam train-denoiser --model {name}`)"
             continue

@@ -290,9 +290,18 @@ def test_weights_flag_scores_candidate_weights_instead_of_the_shipped_file(tmp_p
     torch.manual_seed(0)
     candidate = tmp_path / "candidate.pt"
     sha = save_weights(candidate, "clear-ir", build_model("clear-ir"))
-    built, skipped = build_denoisers(["clear-ir", "raw-ir"], {"clear-ir": candidate})
+    built, skipped = build_denoisers(["clear-ir", "raw-ir"], {"clear-ir": str(candidate)})
     assert not skipped and built["clear-ir"].weights_sha256 == sha and built["raw-ir"].weights_sha256 is None
     shipped, _ = build_denoisers(["clear-ir"])
     assert shipped["clear-ir"].weights_sha256 == hashlib.sha256(default_weights_path("clear-ir").read_bytes()).hexdigest()
     frame = np.random.default_rng(0).integers(0, 255, (48, 64), dtype=np.uint8)
     assert not np.array_equal(built["clear-ir"].denoiser(frame), shipped["clear-ir"].denoiser(frame))
+    # the bench records which file it scored
+    argv = ["bench", "--scenes", "test-office", "--seqs", "fb", "--lights", "ell", "--frontends", "clear-ir",
+            "--seeds", "1", "--max-frames", "4", "--threads", "1", "--no-ablations", "--no-oracle",
+            "--weights", f"clear-ir={candidate}", "--out", str(tmp_path / "b")]
+    assert slam.cli.main(argv) == 0
+    results = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert results["bench"]["settings"]["weights"] == {"clear-ir": str(candidate)}
+    assert results["bench"]["weights_sha256"] == {"clear-ir": sha}
+    assert f"({candidate}, not the shipped file)" in (tmp_path / "b" / "table.md").read_text()
