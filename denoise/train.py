@@ -1,7 +1,8 @@
 """Training of the learned denoisers, on one process or many under torchrun.
 
-clear-ir and unet learn from pairs (dotted IR1 → colour warped into IR1) with DenoiseLoss; zero-dce learns from the
-colour frames alone with its zero-reference losses. Adam with a per-step cosine decay, early stopping on the
+clear-ir and unet learn from pairs (dotted IR1 → colour warped into IR1) with DenoiseLoss, and with
+`temporal_weight` from consecutive pairs with denoise.temporal's term added; zero-dce learns from the colour frames
+alone with its zero-reference losses. Adam with a per-step cosine decay, early stopping on the
 validation loss, a checkpoint after every epoch (model, optimiser, scheduler, epoch, early-stopping state, every
 rank's RNG state) that `resume` continues from exactly, a CSV log and a loss-curve PNG. The best weights go to
 OUT/MODEL.pt with OUT/MODEL.json beside them (command, seed, sha256, split, configuration).

@@ -57,8 +57,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "fresh optimiser and learning-rate schedule")
     parser.add_argument("--temporal-weight", type=float, default=d.temporal_weight, metavar="W",
                         help="clear-ir/unet: weight of the temporal term (the output's error must move with the "
-                             "scene between consecutive frames; needs ground-truth poses: groundtruth.tum beside "
-                             "each simulator bag); 0: off")
+                             "scene between consecutive frames; needs ground-truth poses: a /ground_truth/pose topic "
+                             "or groundtruth.tum beside each bag, as `slam sim` writes); 0: off")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
                         help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
