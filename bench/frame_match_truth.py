@@ -41,7 +41,7 @@ FLOW_KEYPOINTS = 300
 
 def frame_images(seq: Path, frontend: str, scale: float | None, weights: Path | None = None):
     """(t, image at the frontend's scale, depth in metres at full size) of every frame, and the IR1 camera;
-    `weights`: a learned frontend's denoiser weights (default: the shipped file)."""
+    `weights`: a learned frontend's denoiser weights (default: the shipped file; the oracle ignores them)."""
     oracle = frontend == ORACLE_FRONTEND
     choice = frontend_choice(frontend)
     s = choice.scale if scale is None else scale
@@ -139,8 +139,7 @@ def main() -> None:
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |" + " --- | --- |" * args.flow)
     for seq in args.sequences:
         for frontend in args.frontends:
-            weights = None if frontend == ORACLE_FRONTEND else args.weights
-            frames, cam, gt = frame_images(seq, frontend, args.resize, weights)
+            frames, cam, gt = frame_images(seq, frontend, args.resize, args.weights)
             window = args.flow_window or frontend_choice(frontend).flow_window
             for gap in args.gaps:
                 rows = pair_counts(frames, cam, gt, gap, extractor, window if args.flow else None)

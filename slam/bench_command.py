@@ -112,14 +112,12 @@ class Settings:
 def parse_weights(items: list[str]) -> dict[str, str]:
     """--weights MODEL=FILE ... → {model: file}, each model learned and each file present."""
     from denoise.weights import MODELS
+    from slam.cli import name_file_pairs
 
     out = {}
-    for item in items:
-        model, sep, file = item.partition("=")
-        if not sep or model not in MODELS or not file:
-            raise InputError(f"--weights {item!r}: expected MODEL=FILE with MODEL one of {', '.join(MODELS)}")
+    for item, model, file in name_file_pairs(items, "--weights", list(MODELS), "clear-ir=runs/ft/clear-ir.pt"):
         if not Path(file).is_file():
-            raise InputError(f"--weights {item!r}: {file} not found")
+            raise InputError(f"--weights {item}: {file} not found")
         out[model] = file
     return out
 

@@ -274,8 +274,9 @@ def test_jobs_run_the_sequences_in_worker_processes_with_the_serial_results(tmp_
     (["--max-frames", "2"], "--max-frames"),
     (["--resize", "0"], "--resize"),
     (["--jobs", "0"], "--jobs"),
-    (["--weights", "clear-ir=no-such.pt"], "--weights 'clear-ir=no-such.pt': no-such.pt not found"),
-    (["--weights", "clahe=x.pt"], "--weights 'clahe=x.pt': expected MODEL=FILE"),
+    (["--weights", "clear-ir=no-such.pt"], "--weights clear-ir=no-such.pt: no-such.pt not found"),
+    (["--weights", "clahe=x.pt"], "--weights clahe=x.pt: unknown name 'clahe'"),
+    (["--weights", "clear-ir"], "--weights clear-ir: expected NAME=FILE"),
 ])
 def test_bad_flags_are_one_line_exit_2(tmp_path, capsys, argv, message):
     assert slam.cli.main(["bench", "--out", str(tmp_path / "b"), *argv]) == 2
