@@ -3,7 +3,8 @@
 IR methods take the H×W uint8 IR1 image; the RGB methods (clahe, retinex, zero-dce; `input_stream == "color"`) take
 the H×W×3 uint8 RGB colour image, and accept a grey one too. Every method returns H×W uint8 at the input's size.
 Learned models need sizes that are multiples of 8 (three 2×2 poolings): `TorchDenoiser` pads the input by
-reflection up to the next multiple of 8 and crops the output back, so any resolution works.
+reflection up to the next multiple of 8 and crops the output back, so any resolution works. A multi-frame model
+(input_frames > 1) remembers the frames it was given: call `reset()` where a new recording starts.
 """
 from __future__ import annotations
 
@@ -56,6 +57,9 @@ class Denoiser(ABC):
         assert out.shape == image.shape[:2] and out.dtype == np.uint8
         return out
 
+    def reset(self) -> None:
+        """A new recording starts: forget earlier frames (only multi-frame models keep any)."""
+
     def denoise_frame(self, frame: Frame) -> np.ndarray:
         """Denoise the stream of `frame` this method consumes."""
         image = frame.color if self.input_stream == "color" else frame.ir
@@ -78,25 +82,41 @@ class Identity(Denoiser):
 
 
 class TorchDenoiser(Denoiser):
-    """Runs an image-to-image network (B,C,H,W) in [0, 1] → (B,1,H,W) in [0, 1] on one frame."""
+    """Runs an image-to-image network (B,C,H,W) in [0, 1] → (B,1,H,W) in [0, 1] on one frame. With
+    `input_frames` > 1 (grey input) the channels are this frame and the ones before it, newest first; until that
+    many have been seen (and after a change of size) the oldest one stands in for those missing."""
 
     def __init__(self, name: str, model: nn.Module, device: str = "cpu", input_stream: str = "ir",
-                 exposure_mean: float | None = None):
+                 exposure_mean: float | None = None, input_frames: int = 1):
         self.name = name
         self.exposure_mean = exposure_mean  # the input normalisation the network was trained with
         self.input_stream = input_stream
-        self.in_channels = 3 if input_stream == "color" else 1
+        self.input_frames = input_frames
+        self.in_channels = 3 if input_stream == "color" else input_frames
         self.device = torch.device(device)
         self.model = model.to(self.device).eval()
+        self._history: list[np.ndarray] = []  # the grey frames before this one, newest first
+
+    def reset(self) -> None:
+        self._history = []
+
+    def _stacked(self, grey: np.ndarray) -> np.ndarray:
+        """H×W×input_frames: `grey` and the frames before it; remembers `grey` for the next call."""
+        if self._history and self._history[0].shape != grey.shape:
+            self._history = []
+        frames = [grey, *self._history]
+        frames += [frames[-1]] * (self.input_frames - len(frames))
+        self._history = frames[:self.input_frames - 1]
+        return np.stack(frames, axis=2)
 
     def _to_tensor(self, image: np.ndarray) -> torch.Tensor:
-        if self.in_channels == 1:
-            image = to_grey(image)[..., None]
+        if self.input_stream != "color":
+            image = self._stacked(to_grey(image)) if self.input_frames > 1 else to_grey(image)[..., None]
         elif image.ndim == 2:
             image = np.repeat(image[..., None], 3, axis=2)
         image = np.require(image, requirements=["C", "W"])  # bag frames are read-only: torch wants a writable array
         x = torch.from_numpy(image).to(self.device)
-        gain = exposure_gain(image, self.exposure_mean)
+        gain = exposure_gain(image if self.input_frames == 1 else image[..., 0], self.exposure_mean)  # the newest's
         x = x.permute(2, 0, 1)[None].float().div_(255.0)
         return x.mul_(gain).clamp_(0.0, 1.0) if gain != 1.0 else x
 

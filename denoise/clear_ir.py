@@ -31,7 +31,8 @@ class ClearIRConfig(UNetConfig):
 
 class ClearIR(UNet):
     """The U-Net (context stream and head) with the detail stream added before the head.
-    Emitter-dotted IR (B,1,H,W) in [0, 1] → clean intensity (B,1,H,W) in [0, 1]; H, W multiples of 8."""
+    Emitter-dotted IR (B,F,H,W) in [0, 1], F = config.input_frames → clean intensity of the newest frame
+    (B,1,H,W) in [0, 1]; H, W multiples of 8."""
 
     def __init__(self, config: ClearIRConfig = ClearIRConfig()):
         super().__init__(config)

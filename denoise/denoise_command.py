@@ -96,8 +96,9 @@ def write_image(path: Path, image: np.ndarray) -> None:
 
 # ------------------------------------------------------------------------------------------------ images
 def denoise_images(jobs: list[tuple[Path, Path]], denoiser: Denoiser) -> None:
-    """Denoise each (source, target) image pair."""
+    """Denoise each (source, target) image pair, each image on its own (not as frames of one recording)."""
     for source, target in tqdm(jobs, desc=f"denoise {denoiser.name}", unit="image", disable=None, file=sys.stderr):
+        denoiser.reset()
         write_image(target, denoiser(read_image(source)))
 
 

@@ -255,7 +255,9 @@ def backend_of(method: Denoiser) -> str:
 
 
 def output_in_ir1(method: Denoiser, frame: EvalFrame, rig) -> np.ndarray | None:
-    """The method's output in IR1's pixels (colour-stream outputs warped through depth); None without colour."""
+    """The method's output in IR1's pixels (colour-stream outputs warped through depth); None without colour. Each
+    frame is scored on its own (a multi-frame method sees it with no earlier one)."""
+    method.reset()
     if method.input_stream != "color":
         return method(frame.ir)
     if frame.color is None:
@@ -319,6 +321,7 @@ def evaluate_real(folder: Path, methods: dict[str, Denoiser]) -> tuple[dict, byt
         row = [_tile(pair.emitter_on, f"input {pair.name.removeprefix('office_ir_')}"),
                _tile(pair.emitter_off, "emitter off (reference)")]
         for name, method in methods.items():
+            method.reset()  # each real frame on its own, as output_in_ir1 scores the rendered ones
             out = method(pair.emitter_on)
             residual = dot_residual(out, pair.emitter_off, pair.dot_mask, pair.valid)
             fitted = fit_gain_offset(out, pair.emitter_off, pair.valid)

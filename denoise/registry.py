@@ -37,5 +37,6 @@ def make_denoiser(name: str, weights: str | Path | None = None, device: str = "c
     if name == "zero-dce":
         return TorchDenoiser(name, inference_model(ZeroDCEGrey(model), name, 3, device, backend), device,
                              input_stream="color")
-    return TorchDenoiser(name, inference_model(model, name, 1, device, backend), device,
-                         exposure_mean=model.config.exposure_mean)
+    frames = model.config.input_frames
+    return TorchDenoiser(name, inference_model(model, name, frames, device, backend), device,
+                         exposure_mean=model.config.exposure_mean, input_frames=frames)

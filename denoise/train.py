@@ -38,7 +38,7 @@ from denoise.loss import DenoiseLoss, DenoiseLossConfig
 from denoise.loss_curve import write_loss_curve
 from denoise.temporal import temporal_consistency
 from denoise.train_data import CropDataset, Sequence, TemporalCropDataset, load_sources, load_temporal_sources
-from denoise.weights import MODELS, build_model, load_weights, read_torch_file, save_weights
+from denoise.weights import MODELS, build_model, load_weights, read_torch_file, save_weights, with_input_frames
 from denoise.zero_dce import ZeroReferenceLoss
 
 PAIRED_MODELS = ("clear-ir", "unet")
@@ -70,6 +70,8 @@ class TrainConfig:
     # `epochs`): CPU training in chunks, continued later with resume
     temporal_weight: float = 0.0  # clear-ir/unet: weight of denoise.temporal's term (> 0: train on consecutive
     # frames with ground-truth poses; validation stays the plain loss, comparable across runs)
+    input_frames: int | None = None  # clear-ir/unet: frames the network sees (UNetConfig.input_frames); None: those
+    # of init_weights, else 1. More than init_weights takes: its first convolution widened (weights.with_input_frames)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     loss: DenoiseLossConfig = field(default_factory=DenoiseLossConfig)
 
@@ -195,6 +197,10 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
     if config.temporal_weight < 0 or (config.temporal_weight > 0 and config.model not in PAIRED_MODELS):
         raise InputError(f"--temporal-weight {config.temporal_weight}: a weight >= 0, for "
                          f"{' or '.join(PAIRED_MODELS)} only")
+    if config.input_frames is not None and (config.input_frames < 1 or config.model not in PAIRED_MODELS):
+        raise InputError(f"--input-frames {config.input_frames}: at least 1, for {' or '.join(PAIRED_MODELS)} only")
+    if (config.input_frames or 1) > 1 and config.temporal_weight > 0:
+        raise InputError("--input-frames above 1 and --temporal-weight cannot be combined yet")
     checkpoint_path = Path(config.out_dir) / CHECKPOINT
     if checkpoint_path.exists() and not config.resume:
         raise InputError(f"{checkpoint_path}: a training run is already here; pass --resume or choose another --out")
@@ -222,6 +228,10 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
     paired = config.model in PAIRED_MODELS
     net = (load_weights(config.init_weights, config.model) if config.init_weights and not config.resume
            else build_model(config.model))
+    frames = 1
+    if paired:
+        frames = config.input_frames or net.config.input_frames
+        net = with_input_frames(net, frames)
     exposure = None
     if paired:  # the input normalisation is part of the model's contract: saved in its config, used at inference
         net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean)
@@ -233,10 +243,10 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
                                         config.crop, config.seed, config.augment, config.crops_per_frame)
     else:
         train_set = CropDataset([s for q in train_sequences
-                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale)],
+                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames)],
                                 config.crop, config.seed, config.augment, config.crops_per_frame)
     val_set = CropDataset([s for q in val_sequences
-                           for s in load_sources(q, paired, config.every, exposure, config.image_scale)],
+                           for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames)],
                           config.crop, config.seed, None, config.crops_per_frame)
     sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
     loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)

@@ -59,6 +59,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="clear-ir/unet: weight of the temporal term (the output's error must move with the "
                              "scene between consecutive frames; needs ground-truth poses: a /ground_truth/pose topic "
                              "or groundtruth.tum beside each bag, as `slam sim` writes); 0: off")
+    parser.add_argument("--input-frames", type=int, default=None, metavar="N",
+                        help="clear-ir/unet: the network sees each frame with the N-1 before it (default: as many as "
+                             "--init-weights takes, else 1); more than --init-weights takes starts the added ones at "
+                             "zero weight")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
                         help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
@@ -114,6 +118,7 @@ def training_config(args: argparse.Namespace) -> TrainConfig:
         crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
         device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
         image_scale=args.image_scale, stop_after=args.stop_after, temporal_weight=args.temporal_weight,
+        input_frames=args.input_frames,
         loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,
                                perceptual_weights=args.perceptual_weights),
     )

@@ -8,6 +8,7 @@ frame, the crop of the next that holds where its pixels land, and that landing.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -41,8 +42,9 @@ class Sequence:
 
 @dataclass
 class CropSource:
-    """One frame's images to crop from: input (H×W grey or H×W×3 RGB uint8) and, for paired training, the target
-    (H×W uint8) and its validity mask (H×W bool); `gain` scales the input (the exposure normalisation of its frame)."""
+    """One frame's images to crop from: input (H×W grey, H×W×F frames or H×W×3 RGB uint8) and, for paired training,
+    the target (H×W uint8) and its validity mask (H×W bool); `gain` scales the input (the exposure normalisation of
+    its frame)."""
 
     input: np.ndarray
     target: np.ndarray | None = None
@@ -73,13 +75,30 @@ def _scaled_mask(mask: np.ndarray, scale: float) -> np.ndarray:
     return mask if scale == 1.0 else _scaled(mask.astype(np.float32), scale) > 0.999
 
 
-def load_sources(sequence: Sequence, paired: bool, every: int = 1,
-                 exposure_mean: float | None = None, image_scale: float = 1.0) -> list[CropSource]:
+def _with_earlier(pairs: list, every: int, input_frames: int) -> list[tuple[np.ndarray, object]]:
+    """(IR of every `every`-th pair stacked H×W×input_frames with the pairs' IR before it, newest first; the pair),
+    the first pair of the recording standing in for frames before it, as a multi-frame TorchDenoiser does."""
+    out = []
+    for i in range(0, len(pairs), every):
+        earlier = [pairs[max(i - k, 0)].ir for k in range(input_frames)]
+        out.append((np.stack(earlier, axis=2), pairs[i]))
+    return out
+
+
+def load_sources(sequence: Sequence, paired: bool, every: int = 1, exposure_mean: float | None = None,
+                 image_scale: float = 1.0, input_frames: int = 1) -> list[CropSource]:
     """Crop sources of one sequence: training pairs (IR1 input, warped colour target, mask) when `paired`, else
     the colour frames alone (the zero-reference training of Zero-DCE). `exposure_mean`: the model's input
-    normalisation, whose gain is taken over each whole frame (denoise.exposure). `image_scale`: every image
-    area-resized by it first, as `slam run` resizes the frames it feeds the frontend (slam.frontends)."""
-    if paired:
+    normalisation, whose gain is taken over each whole frame (denoise.exposure; the newest, for several).
+    `image_scale`: every image area-resized by it first, as `slam run` resizes the frames it feeds the frontend
+    (slam.frontends). `input_frames` > 1: each input is H×W×input_frames, the frame and the usable ones before it."""
+    if paired and input_frames > 1:
+        scaled = [dataclasses.replace(p, ir=_scaled(p.ir, image_scale)) for p in
+                  pairs_from_frames(sequence.frames(), sequence.rig)]
+        sources = [CropSource(ir, _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale),
+                              exposure_gain(ir[..., 0], exposure_mean))
+                   for ir, p in _with_earlier(scaled, every, input_frames)]
+    elif paired:
         pairs = [(_scaled(p.ir, image_scale), _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale))
                  for p in pairs_from_frames(sequence.frames(), sequence.rig, every)]
         sources = [CropSource(ir, target, mask, exposure_gain(ir, exposure_mean)) for ir, target, mask in pairs]

@@ -20,15 +20,18 @@ class UNetConfig:
     head_hidden: int = 16
     exposure_mean: float | None = None  # input frames are scaled to this mean first (denoise.exposure); None: off,
     # as in weights files from before it existed (training sets it: TrainConfig.exposure_mean)
+    input_frames: int = 1  # the frame and the input_frames - 1 before it, stacked as channels (newest first): the
+    # projector's dots ride with the camera while the scene moves, so earlier frames saw other parts of it lit
 
 
 class UNet(nn.Module):
-    """Emitter-dotted IR (B,1,H,W) in [0, 1] → clean intensity (B,1,H,W) in [0, 1]; H, W multiples of 8."""
+    """Emitter-dotted IR (B,F,H,W) in [0, 1], F = config.input_frames → clean intensity of the newest frame
+    (B,1,H,W) in [0, 1]; H, W multiples of 8."""
 
     def __init__(self, config: UNetConfig = UNetConfig()):
         super().__init__()
         self.config = config
-        self.context = ContextStream(1, config.widths, config.dropout)
+        self.context = ContextStream(config.input_frames, config.widths, config.dropout)
         self.head = RefinementHead(config.widths[0], config.head_hidden)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

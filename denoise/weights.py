@@ -86,3 +86,20 @@ def load_weights(path: str | Path, name: str) -> nn.Module:
     except (RuntimeError, KeyError, TypeError) as e:
         raise InputError(f"{path}: weights do not fit the {name} architecture ({str(e).splitlines()[0]})") from None
     return model
+
+
+def with_input_frames(model: nn.Module, frames: int) -> nn.Module:
+    """`model` (a clear-ir or unet) rebuilt to take `frames` input frames, its first convolution's weights for the
+    added (earlier) frames set to zero: it computes what `model` did, and fine-tuning learns to use the new input."""
+    old = model.config.input_frames
+    if frames < old:
+        raise InputError(f"--input-frames {frames}: the starting weights already take {old} frames")
+    if frames == old:
+        return model
+    wider = type(model)(dataclasses.replace(model.config, input_frames=frames))
+    state = model.state_dict()
+    first = "context.encoder.0.0.weight"  # the first 3×3 convolution, which sees the input frames
+    grown = state[first].new_zeros(state[first].shape[0], frames, *state[first].shape[2:])
+    grown[:, :old] = state[first]
+    wider.load_state_dict({**state, first: grown})
+    return wider

@@ -151,6 +151,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             truth = TruthReader(oracle_truth)
         if denoiser is None:
             denoiser = make_denoiser(choice.denoiser, weights=options.weights)
+        denoiser.reset()  # a multi-frame denoiser shared across runs (slam bench) must not see the last run's frames
         extractor = make_extractor(options.features, weights=options.feature_weights, top_k=options.top_k)
         vocabulary, loop_state = _vocabulary(options)
         out.mkdir(parents=True, exist_ok=True)

@@ -51,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     descriptors = []
     for item in tqdm(items, desc="recordings", unit="bag", disable=None, file=sys.stderr):
         with open_recording(item.recording) as rec:
+            denoiser.reset()
             for i, frame in enumerate(rec.frames(depth=False, color=choice.stream == "color", ir2=False)):
                 image = frame_image(choice, frame)
                 if i % args.every or image is None or frame.emitter_on is False:
