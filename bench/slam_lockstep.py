@@ -6,8 +6,8 @@ one SLAM per variant (monocular, or RGB-D with --mode rgbd; `default`: SlamConfi
 frontend) then takes each frame in turn, the order rotating from frame to frame, so a drift in the machine's speed
 (seen here: the same code 1.6× faster one hour than the hour before) hits them alike. Reports the tracker's own time
 per tracked frame (mean, median, and the mean's ratio to the first variant's), Lucas-Kanade's (or ICP's) part, the
-ATE and whether --repeats rounds gave the same trajectory. A variant is `default` or `field=value[,field=value]`
-changed from it. Run:
+ATE (and its share of a standing estimate's, over 0.3: held still) and whether --repeats rounds gave the same
+trajectory. A variant is `default` or `field=value[,field=value]` changed from it. Run:
     OPENBLAS_NUM_THREADS=1 python -m bench.slam_lockstep \
         bench/results/slam-bench-quick/sequences/test-office_sq1_ell_seed0 --frontend clean-oracle \
         --variants flow_window=21 default
@@ -29,7 +29,7 @@ from denoise.registry import make_denoiser
 from frontend.registry import make_extractor
 from slam.bench_command import frontend_choice
 from slam.config import SlamConfig
-from slam.evaluation import ate
+from slam.evaluation import ate, still_rmse
 from slam.frontends import FRONTENDS, camera_for, frame_image
 from slam.pipeline import ORACLE_FRONTEND, VOCABULARY_DIR
 from slam.system import TRACKER_STAGES, Slam
@@ -118,7 +118,7 @@ def main() -> None:
     width = max(len(v) for v in args.variants)
     stage = "ICP ms" if args.mode == "rgbd" else "LK ms"
     print(f"{'variant':>{width}s} {'tracker ms':>11s} {'median':>7s} {stage:>6s} {'ratio':>6s} {'ATE m':>7s} "
-          f"{'tracked':>8s} same")
+          f"{'still':>6s} {'tracked':>8s} same")
     base = None
     for k, variant in enumerate(args.variants):
         runs = [r[k] for r in rounds]
@@ -127,7 +127,11 @@ def main() -> None:
         base = base if base is not None else tracker.mean()
         traj = runs[0][2]
         alignment = "se3" if args.mode == "rgbd" else "sim3"
-        rmse = f"{ate(gt, traj, alignment).stats.rmse:7.4f}" if len(traj) >= 3 else f"{'DNI':>7s}"
+        if len(traj) >= 3:
+            result = ate(gt, traj, alignment)
+            rmse = f"{result.stats.rmse:7.4f} {result.stats.rmse / still_rmse(result.gt):6.2f}"
+        else:
+            rmse = f"{'DNI':>7s} {'':6s}"
         print(f"{variant:>{width}s} {tracker.mean():11.2f} {np.median(tracker):7.2f} "
               f"{np.concatenate([r[1] for r in runs]).mean():6.2f} {tracker.mean() / base:6.2f} {rmse} "
               f"{len(traj):4d}/{len(frames):<3d} {'yes' if len(digests) == 1 else 'no'}")
