@@ -38,7 +38,8 @@ from denoise.loss import DenoiseLoss, DenoiseLossConfig
 from denoise.loss_curve import write_loss_curve
 from denoise.temporal import temporal_consistency
 from denoise.train_data import CropDataset, Sequence, TemporalCropDataset, load_sources, load_temporal_sources
-from denoise.weights import MODELS, build_model, load_weights, read_torch_file, save_weights, with_input_frames
+from denoise.weights import (FIRST_CONVOLUTION, MODELS, build_model, load_weights, read_torch_file, save_weights,
+                             with_input_frames)
 from denoise.zero_dce import ZeroReferenceLoss
 
 PAIRED_MODELS = ("clear-ir", "unet")
@@ -226,11 +227,22 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         torch.backends.cudnn.deterministic = True
         torch.backends.cudnn.benchmark = False
     paired = config.model in PAIRED_MODELS
+    ckpt = None
+    if config.resume:
+        ckpt = read_torch_file(checkpoint_path, "checkpoint")
+        if not isinstance(ckpt, dict) or ckpt.get("model") != config.model:
+            raise InputError(f"{checkpoint_path}: not a checkpoint of a {config.model} run")
     net = (load_weights(config.init_weights, config.model) if config.init_weights and not config.resume
            else build_model(config.model))
     frames = 1
     if paired:
         frames = config.input_frames or net.config.input_frames
+        if ckpt is not None:  # a resumed run takes the frames of its checkpoint (--init-weights is not read again)
+            saved = ckpt["state_dict"][FIRST_CONVOLUTION].shape[1]
+            if config.input_frames not in (None, saved):
+                raise InputError(f"--input-frames {config.input_frames}: the checkpoint {checkpoint_path} takes "
+                                 f"{saved}")
+            frames = saved
         net = with_input_frames(net, frames)
     exposure = None
     if paired:  # the input normalisation is part of the model's contract: saved in its config, used at inference
@@ -263,10 +275,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
                                                            eta_min=config.min_lr)
     state = {"epoch": 0, "best_val": float("inf"), "best_epoch": 0, "bad_epochs": 0, "history": [], "sha256": ""}
     weights_path = out / f"{config.model}.pt"
-    if config.resume:
-        ckpt = read_torch_file(checkpoint_path, "checkpoint")
-        if not isinstance(ckpt, dict) or ckpt.get("model") != config.model:
-            raise InputError(f"{checkpoint_path}: not a checkpoint of a {config.model} run")
+    if ckpt is not None:
         net.load_state_dict(ckpt["state_dict"])
         optimizer.load_state_dict(ckpt["optimizer"])
         scheduler.load_state_dict(ckpt["scheduler"])

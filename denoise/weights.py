@@ -88,6 +88,9 @@ def load_weights(path: str | Path, name: str) -> nn.Module:
     return model
 
 
+FIRST_CONVOLUTION = "context.encoder.0.0.weight"  # clear-ir and unet: the 3×3 convolution that sees the frames
+
+
 def with_input_frames(model: nn.Module, frames: int) -> nn.Module:
     """`model` (a clear-ir or unet) rebuilt to take `frames` input frames, its first convolution's weights for the
     added (earlier) frames set to zero: it computes what `model` did, and fine-tuning learns to use the new input."""
@@ -98,8 +101,8 @@ def with_input_frames(model: nn.Module, frames: int) -> nn.Module:
         return model
     wider = type(model)(dataclasses.replace(model.config, input_frames=frames))
     state = model.state_dict()
-    first = "context.encoder.0.0.weight"  # the first 3×3 convolution, which sees the input frames
-    grown = state[first].new_zeros(state[first].shape[0], frames, *state[first].shape[2:])
-    grown[:, :old] = state[first]
-    wider.load_state_dict({**state, first: grown})
+    kernel = state[FIRST_CONVOLUTION]
+    grown = kernel.new_zeros(kernel.shape[0], frames, *kernel.shape[2:])
+    grown[:, :old] = kernel
+    wider.load_state_dict({**state, FIRST_CONVOLUTION: grown})
     return wider

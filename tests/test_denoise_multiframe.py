@@ -94,3 +94,19 @@ def test_training_a_two_frame_clear_ir_from_one_frame_weights(tmp_path):
     with pytest.raises(InputError, match="--input-frames 0"):
         train(TrainConfig(**{**two.__dict__, "out_dir": str(tmp_path / "z"), "input_frames": 0}),
               [moving_camera_sequence("a")], [moving_camera_sequence("b")])
+
+
+def test_a_two_frame_run_resumes_with_the_frames_of_its_checkpoint(tmp_path):
+    config = TrainConfig(model="unet", out_dir=str(tmp_path / "one"), epochs=1, batch_size=2, crop=32,
+                         crops_per_frame=2)
+    start = train(config, [moving_camera_sequence("a")], [moving_camera_sequence("b")])
+    two = TrainConfig(**{**config.__dict__, "out_dir": str(tmp_path / "two"), "init_weights": str(start.weights),
+                         "input_frames": 2, "epochs": 2, "stop_after": 1})
+    train(two, [moving_camera_sequence("a")], [moving_camera_sequence("b")])
+    # resumed without --input-frames: the checkpoint, not the one-frame --init-weights, says how many
+    resumed = train(TrainConfig(**{**two.__dict__, "input_frames": None, "stop_after": None, "resume": True}),
+                    [moving_camera_sequence("a")], [moving_camera_sequence("b")])
+    assert resumed.epochs_run == 2 and make_denoiser("unet", resumed.weights).input_frames == 2
+    with pytest.raises(InputError, match="--input-frames 3: the checkpoint .* takes 2"):
+        train(TrainConfig(**{**two.__dict__, "input_frames": 3, "stop_after": None, "resume": True}),
+              [moving_camera_sequence("a")], [moving_camera_sequence("b")])
