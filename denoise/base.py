@@ -87,9 +87,10 @@ class TorchDenoiser(Denoiser):
     many have been seen (and after a change of size) the oldest one stands in for those missing."""
 
     def __init__(self, name: str, model: nn.Module, device: str = "cpu", input_stream: str = "ir",
-                 exposure_mean: float | None = None, input_frames: int = 1):
+                 exposure_mean: float | None = None, input_frames: int = 1, exposure_clip: float | None = None):
         self.name = name
         self.exposure_mean = exposure_mean  # the input normalisation the network was trained with
+        self.exposure_clip = exposure_clip
         self.input_stream = input_stream
         self.input_frames = input_frames
         self.in_channels = 3 if input_stream == "color" else input_frames
@@ -116,7 +117,8 @@ class TorchDenoiser(Denoiser):
             image = np.repeat(image[..., None], 3, axis=2)
         image = np.require(image, requirements=["C", "W"])  # bag frames are read-only: torch wants a writable array
         x = torch.from_numpy(image).to(self.device)
-        gain = exposure_gain(image if self.input_frames == 1 else image[..., 0], self.exposure_mean)  # the newest's
+        gain = exposure_gain(image if self.input_frames == 1 else image[..., 0], self.exposure_mean,  # the newest's
+                             self.exposure_clip)
         x = x.permute(2, 0, 1)[None].float().div_(255.0)
         return x.mul_(gain).clamp_(0.0, 1.0) if gain != 1.0 else x
 

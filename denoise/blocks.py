@@ -84,7 +84,12 @@ class DetailStream(nn.Module):
 
 class RefinementHead(nn.Sequential):
     """The final refinement block of both models: a 3×3 convolution with ReLU, a 1×1 convolution to one intensity
-    channel, and a sigmoid so the output is an image in [0, 1]."""
+    channel, and a sigmoid so the output is an image in [0, 1]. As a residual head (`sigmoid=False`) it outputs
+    logits to add to a prior's, its last convolution starting at zero so the untrained model outputs the prior."""
 
-    def __init__(self, in_channels: int = 32, hidden: int = 16):
-        super().__init__(conv3x3(in_channels, hidden), nn.ReLU(inplace=True), nn.Conv2d(hidden, 1, 1), nn.Sigmoid())
+    def __init__(self, in_channels: int = 32, hidden: int = 16, sigmoid: bool = True):
+        layers: list[nn.Module] = [conv3x3(in_channels, hidden), nn.ReLU(inplace=True), nn.Conv2d(hidden, 1, 1)]
+        super().__init__(*layers, *([nn.Sigmoid()] if sigmoid else []))
+        if not sigmoid:
+            nn.init.zeros_(self[2].weight)
+            nn.init.zeros_(self[2].bias)

@@ -12,6 +12,10 @@ stream's 2,304 / 0.69 G (+1.5 % MACs). The detail stream is kept this narrow bec
 memory-bound on a CPU: time grows more than MACs do. Measured side by side with the U-Net (`python -m
 bench.denoise_latency --rounds 20`, 1 thread, on a shared 2-core machine at load ~3): CPU time 1174 vs 1118 ms,
 ratio 1.05 (1.045 per round); wall time ratio 1.06 per round. The budget is 1.1.
+
+With `prior` (the shipped model; denoise.prior for why) the network also sees the classical reconstruction of the
+frame as an input channel and predicts a residual on it: output = sigmoid(logit(prior) + head), the head's last
+convolution starting at zero. Without it (`clear-ir-paper`) it is the paper's one-frame, IR-only network above.
 """
 from __future__ import annotations
 
@@ -19,14 +23,20 @@ from dataclasses import dataclass
 
 import torch
 
-from denoise.blocks import DetailStream
+from denoise.blocks import ContextStream, DetailStream, RefinementHead
+from denoise.prior import ClassicalPrior
 from denoise.unet import UNet, UNetConfig
+
+LOGIT_EPS = 1e-3  # the prior is clamped to [eps, 1 - eps] before its logit
 
 
 @dataclass(frozen=True)
 class ClearIRConfig(UNetConfig):
     detail_width: int = 8
     detail_depth: int = 3
+    prior: bool = False  # predict a residual on denoise.prior's classical reconstruction (False: the paper's network;
+    # weights files from before it existed)
+    prior_scale: float = 1.0  # the prior's kernel sizes: those for 640×480 times this (the training frames' scale)
 
 
 class ClearIR(UNet):
@@ -37,11 +47,19 @@ class ClearIR(UNet):
     def __init__(self, config: ClearIRConfig = ClearIRConfig()):
         super().__init__(config)
         self.detail = DetailStream(config.widths[0], config.detail_width, config.detail_depth)
+        self.prior = ClassicalPrior(config.prior_scale) if config.prior else None
+        if config.prior:
+            self.context = ContextStream(config.input_frames + 1, config.widths, config.dropout)
+            self.head = RefinementHead(config.widths[0], config.head_hidden, sigmoid=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        f_unet, first_features = self.context(x)
+        prior = self.prior(x[:, :1]) if self.prior is not None else None
+        f_unet, first_features = self.context(x if prior is None else torch.cat([x, prior], dim=1))
         detail = self.detail(first_features)
         # Without autograd the sum may overwrite the U-Net features: a fresh full-resolution 32-channel tensor
         # (39 MB at 640×480) costs more time on a CPU than the whole addition.
         fused = f_unet.add_(detail) if not torch.is_grad_enabled() else f_unet + detail
-        return self.head(fused)
+        if prior is None:
+            return self.head(fused)
+        p = prior.clamp(LOGIT_EPS, 1.0 - LOGIT_EPS)
+        return torch.sigmoid(torch.log(p) - torch.log1p(-p) + self.head(fused))

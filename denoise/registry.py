@@ -9,10 +9,10 @@ from datasets.errors import InputError
 from denoise.base import Denoiser, Identity, TorchDenoiser
 from denoise.classical import Clahe, IRClassical, Retinex
 from denoise.onnx_runtime import inference_model
-from denoise.weights import MODELS, default_weights_path, load_weights
+from denoise.weights import LEARNED_METHODS, PAPER_CLEAR_IR, default_weights_path, load_weights
 from denoise.zero_dce import ZeroDCEGrey
 
-DENOISERS = ("clear-ir", "unet", "clahe", "retinex", "ir-classical", "zero-dce", "raw")
+DENOISERS = ("clear-ir", PAPER_CLEAR_IR, "unet", "clahe", "retinex", "ir-classical", "zero-dce", "raw")
 _CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "raw": Identity}
 
 
@@ -25,7 +25,7 @@ def make_denoiser(name: str, weights: str | Path | None = None, device: str = "c
         if weights is not None:
             raise InputError(f"--weights: {name} is not a learned method and takes no weights")
         return _CLASSICAL[name]()
-    if name not in MODELS:
+    if name not in LEARNED_METHODS:
         raise InputError(f"unknown denoiser {name!r}; choose from {', '.join(DENOISERS)}")
     try:
         torch.device(device)
@@ -33,10 +33,14 @@ def make_denoiser(name: str, weights: str | Path | None = None, device: str = "c
         raise InputError(f"--device {device}: not a torch device (cpu, cuda, cuda:1, ...)") from None
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise InputError(f"--device {device}: CUDA is not available on this machine")
-    model = load_weights(weights if weights is not None else default_weights_path(name), name)
+    path = weights if weights is not None else default_weights_path(name)
+    model = load_weights(path, "clear-ir" if name == PAPER_CLEAR_IR else name)
+    if name == PAPER_CLEAR_IR and model.config.prior:
+        raise InputError(f"{path}: a clear-ir with a classical prior, not the paper's network ({PAPER_CLEAR_IR})")
     if name == "zero-dce":
         return TorchDenoiser(name, inference_model(ZeroDCEGrey(model), name, 3, device, backend), device,
                              input_stream="color")
     frames = model.config.input_frames
     return TorchDenoiser(name, inference_model(model, name, frames, device, backend), device,
-                         exposure_mean=model.config.exposure_mean, input_frames=frames)
+                         exposure_mean=model.config.exposure_mean, input_frames=frames,
+                         exposure_clip=model.config.exposure_clip)

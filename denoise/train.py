@@ -34,12 +34,13 @@ from tqdm import tqdm
 from datasets.atomic import atomic_path, atomic_write_text
 from datasets.errors import InputError
 from denoise.augment import AugmentConfig
+from denoise.exposure import CLIP_QUANTILE
 from denoise.loss import DenoiseLoss, DenoiseLossConfig
 from denoise.loss_curve import write_loss_curve
 from denoise.temporal import temporal_consistency
 from denoise.train_data import CropDataset, Sequence, TemporalCropDataset, load_sources, load_temporal_sources
 from denoise.weights import (FIRST_CONVOLUTION, MODELS, build_model, load_weights, read_torch_file, save_weights,
-                             with_input_frames)
+                             with_input_frames, with_prior)
 from denoise.zero_dce import ZeroReferenceLoss
 
 PAIRED_MODELS = ("clear-ir", "unet")
@@ -73,6 +74,8 @@ class TrainConfig:
     # frames with ground-truth poses; validation stays the plain loss, comparable across runs)
     input_frames: int | None = None  # clear-ir/unet: frames the network sees (UNetConfig.input_frames); None: those
     # of init_weights, else 1. More than init_weights takes: its first convolution widened (weights.with_input_frames)
+    prior: bool | None = None  # clear-ir: predict a residual on the classical reconstruction (ClearIRConfig.prior);
+    # None: on for clear-ir. Off trains the paper's network
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     loss: DenoiseLossConfig = field(default_factory=DenoiseLossConfig)
 
@@ -200,6 +203,8 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
                          f"{' or '.join(PAIRED_MODELS)} only")
     if config.input_frames is not None and (config.input_frames < 1 or config.model not in PAIRED_MODELS):
         raise InputError(f"--input-frames {config.input_frames}: at least 1, for {' or '.join(PAIRED_MODELS)} only")
+    if config.prior and config.model != "clear-ir":
+        raise InputError("--prior classical: for clear-ir only (the U-Net is the paper's baseline)")
     if (config.input_frames or 1) > 1 and config.temporal_weight > 0:
         raise InputError("--input-frames above 1 and --temporal-weight cannot be combined yet")
     checkpoint_path = Path(config.out_dir) / CHECKPOINT
@@ -235,30 +240,36 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
     net = (load_weights(config.init_weights, config.model) if config.init_weights and not config.resume
            else build_model(config.model))
     frames = 1
+    prior = config.model == "clear-ir" and config.prior is not False
     if paired:
+        if getattr(net.config, "prior", False) and not prior:
+            raise InputError(f"--prior none: {config.init_weights} has a classical prior")
         frames = config.input_frames or net.config.input_frames
         if ckpt is not None:  # a resumed run takes the frames of its checkpoint (--init-weights is not read again)
-            saved = ckpt["state_dict"][FIRST_CONVOLUTION].shape[1]
+            saved = ckpt["state_dict"][FIRST_CONVOLUTION].shape[1] - int(prior)
             if config.input_frames not in (None, saved):
                 raise InputError(f"--input-frames {config.input_frames}: the checkpoint {checkpoint_path} takes "
                                  f"{saved}")
             frames = saved
         net = with_input_frames(net, frames)
-    exposure = None
+        if prior:
+            net = with_prior(net, config.image_scale)
+    exposure, clip = None, None
     if paired:  # the input normalisation is part of the model's contract: saved in its config, used at inference
-        net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean)
+        clip = CLIP_QUANTILE if prior and config.exposure_mean is not None else None
+        net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean, exposure_clip=clip)
         exposure = config.exposure_mean
     net = net.to(ctx.device)
     if config.temporal_weight > 0:
         train_set = TemporalCropDataset([s for q in train_sequences
-                                         for s in load_temporal_sources(q, config.every, exposure, config.image_scale)],
+                                         for s in load_temporal_sources(q, config.every, exposure, config.image_scale, clip)],
                                         config.crop, config.seed, config.augment, config.crops_per_frame)
     else:
         train_set = CropDataset([s for q in train_sequences
-                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames)],
+                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip)],
                                 config.crop, config.seed, config.augment, config.crops_per_frame)
     val_set = CropDataset([s for q in val_sequences
-                           for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames)],
+                           for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip)],
                           config.crop, config.seed, None, config.crops_per_frame)
     sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
     loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)

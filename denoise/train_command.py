@@ -63,6 +63,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="clear-ir/unet: the network sees each frame with the N-1 before it (default: as many as "
                              "--init-weights takes, else 1); more than --init-weights takes starts the added ones at "
                              "zero weight")
+    parser.add_argument("--prior", choices=("classical", "none"), default=None,
+                        help="clear-ir: predict a residual on the classical reconstruction of the frame, so the "
+                             "untrained network outputs it (default: classical); none trains the paper's network")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
                         help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
@@ -118,7 +121,7 @@ def training_config(args: argparse.Namespace) -> TrainConfig:
         crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
         device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
         image_scale=args.image_scale, stop_after=args.stop_after, temporal_weight=args.temporal_weight,
-        input_frames=args.input_frames,
+        input_frames=args.input_frames, prior=None if args.prior is None else args.prior == "classical",
         loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,
                                perceptual_weights=args.perceptual_weights),
     )

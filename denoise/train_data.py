@@ -86,7 +86,8 @@ def _with_earlier(pairs: list, every: int, input_frames: int) -> list[tuple[np.n
 
 
 def load_sources(sequence: Sequence, paired: bool, every: int = 1, exposure_mean: float | None = None,
-                 image_scale: float = 1.0, input_frames: int = 1) -> list[CropSource]:
+                 image_scale: float = 1.0, input_frames: int = 1, exposure_clip: float | None = None
+                 ) -> list[CropSource]:
     """Crop sources of one sequence: training pairs (IR1 input, warped colour target, mask) when `paired`, else
     the colour frames alone (the zero-reference training of Zero-DCE). `exposure_mean`: the model's input
     normalisation, whose gain is taken over each whole frame (denoise.exposure; the newest, for several).
@@ -96,12 +97,13 @@ def load_sources(sequence: Sequence, paired: bool, every: int = 1, exposure_mean
         scaled = [dataclasses.replace(p, ir=_scaled(p.ir, image_scale)) for p in
                   pairs_from_frames(sequence.frames(), sequence.rig)]
         sources = [CropSource(ir, _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale),
-                              exposure_gain(ir[..., 0], exposure_mean))
+                              exposure_gain(ir[..., 0], exposure_mean, exposure_clip))
                    for ir, p in _with_earlier(scaled, every, input_frames)]
     elif paired:
         pairs = [(_scaled(p.ir, image_scale), _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale))
                  for p in pairs_from_frames(sequence.frames(), sequence.rig, every)]
-        sources = [CropSource(ir, target, mask, exposure_gain(ir, exposure_mean)) for ir, target, mask in pairs]
+        sources = [CropSource(ir, target, mask, exposure_gain(ir, exposure_mean, exposure_clip))
+                   for ir, target, mask in pairs]
     else:
         colour = [f.color for f in sequence.frames() if f.color is not None]
         sources = [CropSource(_scaled(c, image_scale)) for c in colour[::every]]
@@ -140,7 +142,7 @@ def _scaled_landing(landing: np.ndarray, valid: np.ndarray, scale: float) -> tup
 
 
 def load_temporal_sources(sequence: Sequence, every: int = 1, exposure_mean: float | None = None,
-                          image_scale: float = 1.0) -> list[TemporalSource]:
+                          image_scale: float = 1.0, exposure_clip: float | None = None) -> list[TemporalSource]:
     """Every `every`-th usable frame (emitter on, depth, colour) with the usable frame after it, as training pairs
     with the first's landing in the second by its depth and the sequence's ground-truth poses."""
     truth = sequence.ground_truth()
@@ -165,7 +167,7 @@ def load_temporal_sources(sequence: Sequence, every: int = 1, exposure_mean: flo
             for p in (first_pair, pair):
                 ir = _scaled(p.ir, image_scale)
                 crops.append(CropSource(ir, _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale),
-                                        exposure_gain(ir, exposure_mean)))
+                                        exposure_gain(ir, exposure_mean, exposure_clip)))
             sources.append(TemporalSource(crops[0], crops[1], landing, valid & crops[0].mask))
         previous = (frame, pair) if (usable - 1) % every == 0 else None
     if not sources:

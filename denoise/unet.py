@@ -20,6 +20,7 @@ class UNetConfig:
     head_hidden: int = 16
     exposure_mean: float | None = None  # input frames are scaled to this mean first (denoise.exposure); None: off,
     # as in weights files from before it existed (training sets it: TrainConfig.exposure_mean)
+    exposure_clip: float | None = None  # the gain is capped so that this quantile (%) does not clip; None: uncapped
     input_frames: int = 1  # the frame and the input_frames - 1 before it, stacked as channels (newest first): the
     # projector's dots ride with the camera while the scene moves, so earlier frames saw other parts of it lit
 

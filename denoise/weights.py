@@ -25,6 +25,8 @@ MODELS: dict[str, tuple[type[nn.Module], type]] = {
     "unet": (UNet, UNetConfig),
     "zero-dce": (DCENet, DCENetConfig),
 }
+PAPER_CLEAR_IR = "clear-ir-paper"  # the paper's one-frame, IR-only CLEAR-IR (no prior): a clear-ir file of its own
+LEARNED_METHODS = (*MODELS, PAPER_CLEAR_IR)  # the denoisers that load a weights file
 
 
 def default_weights_path(name: str) -> Path:
@@ -89,12 +91,34 @@ def load_weights(path: str | Path, name: str) -> nn.Module:
 
 
 FIRST_CONVOLUTION = "context.encoder.0.0.weight"  # clear-ir and unet: the 3×3 convolution that sees the frames
+HEAD_OUTPUT = ("head.2.weight", "head.2.bias")  # the refinement head's last convolution
+
+
+def with_prior(model: nn.Module, pixel_scale: float) -> nn.Module:
+    """A clear-ir without a prior (the paper's network) rebuilt with one (ClearIRConfig.prior): its first
+    convolution takes the prior as an added input at zero weight and its head's last convolution starts at zero, so
+    it outputs the prior and fine-tuning keeps what the paper's network learnt in every other layer."""
+    if model.config.prior:
+        return model
+    if model.config.input_frames > 1:
+        raise InputError("a classical prior and --input-frames above 1 cannot be combined yet")
+    config = dataclasses.replace(model.config, prior=True, prior_scale=pixel_scale)
+    residual = type(model)(config)
+    state = model.state_dict()
+    kernel = state[FIRST_CONVOLUTION]
+    grown = kernel.new_zeros(kernel.shape[0], kernel.shape[1] + 1, *kernel.shape[2:])
+    grown[:, :-1] = kernel
+    residual.load_state_dict({**state, FIRST_CONVOLUTION: grown,
+                              **{key: torch.zeros_like(state[key]) for key in HEAD_OUTPUT}})
+    return residual
 
 
 def with_input_frames(model: nn.Module, frames: int) -> nn.Module:
     """`model` (a clear-ir or unet) rebuilt to take `frames` input frames, its first convolution's weights for the
     added (earlier) frames set to zero: it computes what `model` did, and fine-tuning learns to use the new input."""
     old = model.config.input_frames
+    if frames > old and getattr(model.config, "prior", False):
+        raise InputError("a classical prior and --input-frames above 1 cannot be combined yet")
     if frames < old:
         raise InputError(f"--input-frames {frames}: the starting weights already take {old} frames")
     if frames == old:
