@@ -1,4 +1,5 @@
-"""`slam sim`: render a simulated D455 sequence (FB, SQ1, SQ2) into a bag with ground truth and a preview sheet.
+"""`slam sim`: render a simulated D455 sequence (FB, SQ1, SQ2, or the paper's) into a bag with ground truth and a
+preview sheet.
 
 Into --out: seq.bag (ROS1; a seq/ folder for --format ros2), groundtruth.tum (T_world_cam of IR1), preview.png (IR,
 clean target, colour, depth at a few times), meta.json, and truth/ (clean targets, dot masks, emitter-off frames,
@@ -23,6 +24,7 @@ from datasets.errors import InputError
 from datasets.frame import Frame
 from datasets.layouts import LIBREALSENSE, REALSENSE_ROS
 from datasets.sim.lighting import PRESETS, lighting_preset
+from datasets.sim.paper_sequences import PAPER_NAMES, paper_trajectory
 from datasets.sim.preview import contact_sheet
 from datasets.sim.render import Renderer
 from datasets.sim.rig import d455_rig
@@ -38,7 +40,11 @@ PREVIEW_ROWS = 4
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene", default="office-1", choices=SCENE_NAMES, metavar="NAME",
                    help=f"room to render; reserved test scenes: {', '.join(TEST_SCENES)}")
-    p.add_argument("--seq", default="sq1", choices=SEQUENCES, help="fb: toward an object and back; sq1/sq2: one/two square laps")
+    p.add_argument("--seq", default="sq1", choices=SEQUENCES + PAPER_NAMES, metavar="SEQ",
+                   help="fb: toward an object and back; sq1/sq2: one/two square laps in the drive area; "
+                        "paper-fb/paper-sq1/paper-sq2: the paper's recordings (30 Hz; duration, path, speed and peak "
+                        "yaw rate of its ELL or LL run, as --light; add -ell or -ll to pin one), placed on the room's "
+                        "free floor; see docs/simulator-paper-sequences.md")
     p.add_argument("--light", default="ell", choices=list(PRESETS), help="room lighting")
     p.add_argument("--color-light", default=None, choices=list(PRESETS),
                    help="paired capture for training: render the colour stream under this lighting instead (the same "
@@ -55,7 +61,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-color", action="store_true", help="leave the colour stream out of the bag (smaller)")
     p.add_argument("--compression", default="none", choices=["none", "bz2", "lz4"],
                    help="ROS1 chunk compression (realsense-ros layout only; librealsense players need 'none')")
-    p.add_argument("--speed", type=float, default=0.4, help="robot cruise speed (m/s)")
+    p.add_argument("--speed", type=float, default=None,
+                   help="robot cruise speed (m/s) for fb/sq1/sq2, default 0.4; paper sequences drive at the paper's")
     p.add_argument("--height", type=float, default=0.45, help="camera height above the floor (m)")
 
 
@@ -66,7 +73,9 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError(f"--max-frames must be >= 1, got {args.max_frames}")
     if not 0.3 <= args.height <= 0.6:
         raise InputError(f"--height {args.height} m: the ground robot carries the camera 0.3–0.6 m high")
-    if not 0.1 <= args.speed <= 1.0:
+    if args.seq in PAPER_NAMES and args.speed is not None:
+        raise InputError(f"--speed does not apply to --seq {args.seq}: it drives at the paper's recorded speeds")
+    if args.speed is not None and not 0.1 <= args.speed <= 1.0:
         raise InputError(f"--speed {args.speed} m/s is outside 0.1–1.0")
     if args.compression != "none" and (args.layout != REALSENSE_ROS or args.fmt != "ros1"):
         raise InputError("--compression needs --layout realsense-ros --format ros1 (librealsense reads no compressed chunks)")
@@ -79,9 +88,14 @@ def run(args: argparse.Namespace) -> int:
     scene = make_scene(args.scene)
     lighting = lighting_preset(args.light, args.laser_power)
     sim_rig = d455_rig()
-    motion = RobotMotion(speed=args.speed, camera_height=args.height)
-    traj = make_trajectory(args.seq, scene.drive_area.centre, scene.drive_area.half_side, scene.fb_target,
-                           motion, seed=args.seed, t0=T0)
+    motion = RobotMotion(camera_height=args.height, **({} if args.speed is None else {"speed": args.speed}))
+    paper = None
+    if args.seq in PAPER_NAMES:
+        paper = paper_trajectory(args.seq, args.light, scene, args.height, t0=T0)
+        traj = paper.trajectory
+    else:
+        traj = make_trajectory(args.seq, scene.drive_area.centre, scene.drive_area.half_side, scene.fb_target,
+                               motion, seed=args.seed, t0=T0)
     traj = decimate(traj, args.decimate)
     if args.max_frames is not None:
         traj = Trajectory(traj.t[: args.max_frames], traj.poses[: args.max_frames])
@@ -137,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
     meta = {
         "scene": args.scene, "seq": args.seq, "light": args.light, "color_light": args.color_light or args.light, "seed": args.seed, "fps": fps,
         "frames": done, "layout": args.layout, "format": args.fmt, "bag": bag_path.name,
-        "emitter": args.emitter, "laser_power": args.laser_power, "speed": args.speed, "height": args.height,
+        "emitter": args.emitter, "laser_power": args.laser_power, "height": args.height,
+        "speed": paper.target.speed_mps if paper else motion.speed,
+        "paper_recording": paper.target.name if paper else None,
         "render_s_median": float(np.median(render_s)) if render_s else None, "interrupted": interrupted,
     }
     atomic_write_text(out / "meta.json", json.dumps(meta, indent=2) + "\n")

@@ -27,7 +27,7 @@ class RobotMotion:
     fps: float = 30.0
 
 
-def _camera_rotation(yaw: np.ndarray) -> np.ndarray:
+def level_camera_rotation(yaw: np.ndarray) -> np.ndarray:
     """World (z up) from a level camera looking along `yaw`: optical x right, y down, z forward."""
     c, s = np.cos(yaw), np.sin(yaw)
     R = np.zeros((len(yaw), 3, 3))
@@ -147,7 +147,7 @@ def make_trajectory(
     roll, pitch = np.deg2rad(shake(motion.vibration_deg)), np.deg2rad(shake(motion.vibration_deg))
     z = motion.camera_height + shake(motion.vibration_height)
     poses = np.tile(np.eye(4), (n, 1, 1))
-    poses[:, :3, :3] = _camera_rotation(yaw) @ _small_rotations(roll, pitch)
+    poses[:, :3, :3] = level_camera_rotation(yaw) @ _small_rotations(roll, pitch)
     poses[:, :3, 3] = np.column_stack([xy, z])
     return Trajectory(t0 + np.arange(n) / motion.fps, poses)
 
