@@ -188,3 +188,25 @@ def test_slam_sim_renders_a_paper_sequence(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--speed" in err[0]
     assert slam.cli.main(["sim", "--seq", "paper-sq1", "--light", "well-lit", "--out", str(tmp_path / "bad")]) == 2
+
+
+def test_bench_measures_what_it_is_given():
+    from bench.paper_sequences import measure
+    from datasets.sim.trajectories import level_camera_rotation
+    from datasets.trajectory import Trajectory
+
+    # 2 s still, then 0.5 m/s: 2 m along +x and 2 m round an arc of radius 1 m (0.5 rad/s)
+    t = np.arange(301) / 30.0
+    s = np.clip(t - 2.0, 0.0, None) * 0.5
+    x = np.where(s < 2.0, s, 2.0 + np.sin((s - 2.0) / 1.0))
+    y = np.where(s < 2.0, 0.0, 1.0 - np.cos((s - 2.0) / 1.0))
+    heading = np.where(s < 2.0, 0.0, s - 2.0)
+    poses = np.tile(np.eye(4), (len(t), 1, 1))
+    poses[:, :3, :3] = level_camera_rotation(heading)
+    poses[:, :3, 3] = np.column_stack([x, y, np.full(len(t), 0.4)])
+    m = measure(Trajectory(t, poses))
+    assert m["duration"] == pytest.approx(10.0) and m["frames"] == 301
+    assert m["path"] == pytest.approx(4.0, rel=1e-3) and m["speed"] == pytest.approx(0.5, rel=1e-3)
+    assert m["peak_yaw"] == pytest.approx(np.degrees(0.5), rel=1e-3)
+    assert m["median_turn"] == pytest.approx(np.degrees(0.5), rel=1e-3)
+    assert m["straight"] == pytest.approx(2.0, abs=0.02)
