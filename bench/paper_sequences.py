@@ -17,7 +17,7 @@ import numpy as np
 
 from datasets.errors import InputError
 from datasets.sim.free_floor import free_floor
-from datasets.sim.paper_sequences import MOVING_MPS, TARGETS, paper_trajectory
+from datasets.sim.paper_sequences import MOVING_MPS, TARGETS, PaperSequence, PaperTarget, paper_trajectory
 from datasets.sim.scenes import SCENE_NAMES, make_scene
 from datasets.trajectory import Trajectory
 
@@ -47,25 +47,38 @@ def measure(traj: Trajectory) -> dict[str, float]:
     }
 
 
-def figures_table(room: str) -> str:
-    rows = ["| sequence | duration s | path m | speed while moving m/s | peak yaw rate °/s | frames |",
-            "|---|---|---|---|---|---|"]
-    scene = make_scene(room)
+def runs(room: str) -> list[tuple[PaperTarget, PaperSequence | InputError]]:
+    """Every paper sequence placed in `room`, in DESIGN's order, or the error that says it does not fit."""
+    scene, out = make_scene(room), []
     for key in ORDER:
         target = TARGETS[key]
-        m = measure(paper_trajectory(target.name, target.light, scene).trajectory)
+        try:
+            out.append((target, paper_trajectory(target.name, target.light, scene)))
+        except InputError as e:
+            out.append((target, e))
+    return out
+
+
+def figures_table(placed: list) -> str:
+    rows = ["| sequence | duration s | path m | speed while moving m/s | peak yaw rate °/s | frames |",
+            "|---|---|---|---|---|---|"]
+    for target, run in placed:
+        if isinstance(run, InputError):
+            rows.append(f"| {target.name} | does not fit | | | | |")
+            continue
+        m = measure(run.trajectory)
         rows.append(f"| {target.name} | {target.duration_s:g} / {m['duration']:.1f} | {target.path_m:g} / "
                     f"{m['path']:.2f} | {target.speed_mps:g} / {m['speed']:.3f} | {target.peak_yaw_dps:g} / "
                     f"{m['peak_yaw']:.1f} | {target.frames} / {m['frames']} |")
     return "\n".join(rows)
 
 
-def shapes_table(room: str) -> str:
+def shapes_table(placed: list) -> str:
     rows = ["| sequence | extent m | longest straight m | median yaw rate while turning °/s |", "|---|---|---|---|"]
-    scene = make_scene(room)
-    for key in ORDER:
-        target = TARGETS[key]
-        run = paper_trajectory(target.name, target.light, scene)
+    for target, run in placed:
+        if isinstance(run, InputError):
+            rows.append(f"| {target.name} | does not fit | | |")
+            continue
         m = measure(run.trajectory)
         straight = f"{target.out_m:g} out, {target.path_m - target.out_m:.1f} back" if target.seq == "fb" \
             else f"{m['straight']:.2f}"
@@ -78,47 +91,41 @@ def rooms_table() -> str:
     names = [TARGETS[key].name for key in ORDER]
     rows = ["| room | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     for room in SCENE_NAMES:
-        scene, cells = make_scene(room), []
-        floor = free_floor(scene)
-        for key in ORDER:
-            target = TARGETS[key]
-            try:
-                run = paper_trajectory(target.name, target.light, scene)
-            except InputError as e:
-                best = re.search(r"passes ([\d.]+) m", str(e))
+        floor, cells = free_floor(make_scene(room)), []
+        for target, run in runs(room):
+            if isinstance(run, InputError):
+                best = re.search(r"passes ([\d.]+) m", str(run))
                 cells.append(f"does not fit (best {best.group(1) if best else '?'})")
                 continue
             clearance = floor.clearance(run.trajectory.positions[:, :2]).min()
-            cells.append(f"{clearance:.2f}" + ("" if run.extent_m[0] / max(run.extent_m[1], 1e-9) > 1.5
-                                               or target.seq == "fb" else f" ({run.extent_m[0]:.1f} × "
-                                               f"{run.extent_m[1]:.1f})"))
+            long_side, wide = run.extent_m
+            squarer = target.laps and long_side < 1.5 * wide
+            cells.append(f"{clearance:.2f}" + (f" ({long_side:.1f} × {wide:.1f})" if squarer else ""))
         rows.append(f"| {room} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
 
 def plot(room: str, path: str, px_per_m: float = 60.0) -> None:
     """One panel per sequence: the floor, obstacle footprints (grey) and the path (start green, end red)."""
-    scene = make_scene(room)
-    floor = free_floor(scene)
+    floor = free_floor(make_scene(room))
     size = np.ceil((floor.hi - floor.lo) * px_per_m).astype(int)
 
     def px(xy: np.ndarray) -> np.ndarray:  # image rows grow downward: flip y
         return np.round(np.column_stack([xy[:, 0] - floor.lo[0], floor.hi[1] - xy[:, 1]]) * px_per_m).astype(np.int32)
 
     panels = []
-    for key in ORDER:
-        target = TARGETS[key]
+    for target, run in runs(room):
         img = np.full((size[1], size[0], 3), 255, np.uint8)
         for x0, y0, x1, y1 in floor.footprints:
             a, b = px(np.array([[x0, y1], [x1, y0]]))
             cv2.rectangle(img, tuple(map(int, a)), tuple(map(int, b)), (150, 150, 150), -1)
-        try:
-            xy = paper_trajectory(target.name, target.light, scene).trajectory.positions[:, :2]
-            cv2.polylines(img, [px(xy)], False, (180, 60, 20), 2, cv2.LINE_AA)
-            cv2.circle(img, tuple(map(int, px(xy[:1])[0])), 6, (40, 160, 40), -1)
-            cv2.circle(img, tuple(map(int, px(xy[-1:])[0])), 4, (40, 40, 200), -1)
-        except InputError:
+        if isinstance(run, InputError):
             cv2.putText(img, "does not fit", (10, size[1] // 2), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (0, 0, 200), 2)
+        else:
+            xy = px(run.trajectory.positions[:, :2])
+            cv2.polylines(img, [xy], False, (180, 60, 20), 2, cv2.LINE_AA)
+            cv2.circle(img, tuple(map(int, xy[0])), 6, (40, 160, 40), -1)
+            cv2.circle(img, tuple(map(int, xy[-1])), 4, (40, 40, 200), -1)
         cv2.putText(img, target.name, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
         panels.append(cv2.copyMakeBorder(img, 4, 4, 4, 4, cv2.BORDER_CONSTANT, value=(0, 0, 0)))
     cv2.imwrite(path, np.vstack([np.hstack(panels[:3]), np.hstack(panels[3:])]))
@@ -132,9 +139,10 @@ def main() -> int:
     args = parser.parse_args()
     t0 = time.perf_counter()
     print(f"Target (the real recording) / generated, in {args.scene}:\n")
-    print(figures_table(args.scene))
+    placed = runs(args.scene)
+    print(figures_table(placed))
     print(f"\nShapes, in {args.scene}:\n")
-    print(shapes_table(args.scene))
+    print(shapes_table(placed))
     if args.rooms == "all":
         print("\nSmallest clearance (m) to a wall or obstacle in each room (lap extent where the room made it "
               "squarer than 5:3):\n")

@@ -212,7 +212,7 @@ def paper_trajectory(name: str, light: str, scene: Scene, camera_height: float =
     """T_world_cam of IR1 at 30 Hz for paper sequence `name` under `light`, placed on `scene`'s free floor; planar
     (a level camera at a fixed height, as the paper's Vicon truth). InputError if the path does not fit the room."""
     target = paper_target(name, light)
-    floor, label = free_floor(scene), f"{name} ({target.light.upper()})"
+    floor, label = free_floor(scene), target.name
     aspects = ASPECTS if target.laps else ASPECTS[:1]
     for k, aspect in enumerate(aspects):
         p = plan(target, aspect)
