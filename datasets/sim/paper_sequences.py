@@ -112,6 +112,16 @@ def _run_distance(tau: np.ndarray, length: float, v: float) -> np.ndarray:
                              abs(length) - 0.5 * ACCEL * (total - tau) ** 2))
 
 
+def _hold(target: PaperTarget, runs: list[float], v: float) -> float:
+    """The recording's time left standing still when its runs are driven at cruise `v`."""
+    if min(runs) < v**2 / ACCEL:
+        raise ValueError(f"{target.name}: a {min(runs)} m run does not reach {v:.2f} m/s")
+    still = target.duration_s - sum(_run_time(run, v) for run in runs)
+    if still < 0:
+        raise ValueError(f"{target.name}: driving takes longer than the recording's {target.duration_s} s")
+    return still
+
+
 def _integrate(kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Heading and xy along a path of curvature `kappa` sampled every DS metres, starting at the origin along +x."""
     heading = np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * DS)])
@@ -123,7 +133,7 @@ def _integrate(kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _fb_plan(target: PaperTarget) -> _Plan:
     back = target.path_m - target.out_m
     v = _cruise_speed(target.path_m, target.path_m / target.speed_mps, runs=2)
-    hold = (target.duration_s - _run_time(target.out_m, v) - _run_time(back, v)) / 3
+    hold = _hold(target, [target.out_m, back], v) / 3
     s = np.linspace(0.0, target.out_m, int(round(target.out_m / DS)) + 1)
     wavelength = target.out_m / max(1, round(target.out_m / WEAVE_M))  # whole periods: back on the line at the end
     # heading = A sin(2πs/λ); its rate at cruise peaks at v·A·2π/λ
@@ -139,7 +149,7 @@ def lap_geometry(lap_m: float, v: float, peak_yaw_dps: float, aspect: float) -> 
     corners turn at `peak_yaw_dps` at speed `v`, its sides shared so that its extent is `aspect` long to wide."""
     radius = v / np.radians(peak_yaw_dps)
     ease = min(v * RAMP_S, 0.5 * np.pi * radius / 2)
-    corner = np.pi * radius / 2 + ease  # a 90° turn: ease in, arc, ease out (angle = (ease + arc) / radius)
+    corner = np.pi * radius / 2 + ease  # the length of _corner's pieces
     sides = (lap_m - 4 * corner) / 2  # one long plus one short straight
     reach = _corner_reach(radius, ease)
     # extent (long + 2 reach) : (short + 2 reach) = aspect
@@ -149,31 +159,33 @@ def lap_geometry(lap_m: float, v: float, peak_yaw_dps: float, aspect: float) -> 
     return long_side, sides - long_side, radius, ease
 
 
+def _corner(radius: float, ease: float) -> list[tuple[float, float]]:
+    """A 90° left turn as (length, curvature at its end) pieces: ease in, arc, ease out (angle = (ease + arc) / r)."""
+    return [(ease, 1.0 / radius), (np.pi * radius / 2 - ease, 1.0 / radius), (ease, 0.0)]
+
+
+def _curve(pieces: list[tuple[float, float]], length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Arc length, heading and xy of a path that starts straight and whose curvature changes linearly along each
+    (length, curvature at its end) piece, sampled every DS over its first `length` metres."""
+    knots = np.concatenate([[0.0], np.cumsum([piece[0] for piece in pieces])])
+    s = np.linspace(0.0, length, int(round(length / DS)) + 1)
+    heading, xy = _integrate(np.interp(s, knots, [0.0] + [piece[1] for piece in pieces]))
+    return s, heading, xy
+
+
 def _corner_reach(radius: float, ease: float) -> float:
     """How far a 90° eased corner carries the robot along its entry direction (and, by symmetry, across it)."""
-    k, arc = 1.0 / radius, np.pi * radius / 2 - ease
-    s = np.arange(0.0, 2 * ease + arc + DS / 2, DS)
-    kappa = np.interp(s, [0.0, ease, ease + arc, 2 * ease + arc], [0.0, k, k, 0.0])
-    return float(_integrate(kappa)[1][-1, 0])
+    pieces = _corner(radius, ease)
+    return float(_curve(pieces, sum(piece[0] for piece in pieces))[2][-1, 0])
 
 
 def _lap_plan(target: PaperTarget, aspect: float) -> _Plan:
     v = _cruise_speed(target.path_m, target.path_m / target.speed_mps, runs=1)
     long_side, short_side, radius, ease = lap_geometry(target.path_m / target.laps, v, target.peak_yaw_dps, aspect)
-    k, arc = 1.0 / radius, np.pi * radius / 2 - ease
-    corner = [(ease, 0.0, k), (arc, k, k), (ease, k, 0.0)]
-    half, short = [(long_side / 2, 0.0, 0.0)], [(short_side, 0.0, 0.0)]
-    lap = half + corner + short + corner + half + half + corner + short + corner + half
-    segments = [seg for _ in range(int(np.ceil(target.laps))) for seg in lap if seg[0] > 0]
-    knots_s = np.concatenate([[0.0], np.cumsum([seg[0] for seg in segments])])
-    # curvature is linear within a segment: interpolate between each segment's start and end values
-    s = np.linspace(0.0, target.path_m, int(round(target.path_m / DS)) + 1)
-    seg = np.clip(np.searchsorted(knots_s, s, side="right") - 1, 0, len(segments) - 1)
-    start, length = knots_s[seg], np.array([segments[i][0] for i in seg])
-    k0, k1 = np.array([segments[i][1] for i in seg]), np.array([segments[i][2] for i in seg])
-    kappa = k0 + (k1 - k0) * np.clip((s - start) / length, 0.0, 1.0)
-    heading, xy = _integrate(kappa)
-    hold = (target.duration_s - _run_time(target.path_m, v)) / 2
+    corner, half, short = _corner(radius, ease), [(long_side / 2, 0.0)], [(short_side, 0.0)]
+    lap = half + corner + short + corner + half + half + corner + short + corner + half  # from mid-way along a side
+    s, heading, xy = _curve(lap * int(np.ceil(target.laps)), target.path_m)
+    hold = _hold(target, [target.path_m], v) / 2
     return _Plan(s, xy, heading, [(0.0, hold), (target.path_m, _run_time(target.path_m, v)), (0.0, hold)], v)
 
 
