@@ -81,21 +81,18 @@ def place_path(floor: FreeFloor, xy: np.ndarray, label: str, margin: float = CLE
     local = xy - centre
     pts = np.unique(np.round(local / GRID_M).astype(int), axis=0) * GRID_M  # one sample per grid cell
     dist = _clearance_map(floor)
-    h, w = dist.shape
     best = (-np.inf, 0.0, np.zeros(2))
     for theta in np.radians(np.arange(0.0, 360.0, HEADING_STEP_DEG)):
         cells = np.round(pts @ rotation_2d(theta).T / GRID_M).astype(int)
-        lo, hi = cells.min(0), cells.max(0)
-        if hi[0] - lo[0] >= w or hi[1] - lo[1] >= h:
-            continue
-        # erosion of the clearance map by the path's cells: eroded[j, i] = min over cells of dist[j + cy, i + cx]
-        eroded = np.full((h - (hi[1] - lo[1]), w - (hi[0] - lo[0])), np.inf, np.float32)
-        for cx, cy in cells - lo:
-            np.minimum(eroded, dist[cy:cy + eroded.shape[0], cx:cx + eroded.shape[1]], out=eroded)
+        lo = cells.min(0)
+        kernel = np.zeros(tuple((cells.max(0) - lo + 1)[::-1]), np.uint8)
+        kernel[cells[:, 1] - lo[1], cells[:, 0] - lo[0]] = 1
+        # the path's smallest clearance with its centre at each cell: an erosion by its cells, walls beyond the map
+        eroded = cv2.erode(dist, kernel, anchor=(int(-lo[0]), int(-lo[1])), borderType=cv2.BORDER_CONSTANT,
+                           borderValue=0.0)
         j, i = np.unravel_index(int(np.argmax(eroded)), eroded.shape)
         if eroded[j, i] > best[0] + 1e-6:
-            origin_cell = np.array([i, j]) - lo  # grid cell of the path's centre
-            best = (float(eroded[j, i]), float(theta), floor.lo + (origin_cell - 0.5) * GRID_M)
+            best = (float(eroded[j, i]), float(theta), floor.lo + (np.array([i, j]) - 0.5) * GRID_M)
     _, theta, t = best
     world = local @ rotation_2d(theta).T + t
     worst = float(floor.clearance(world).min()) if np.isfinite(best[0]) else 0.0
