@@ -174,7 +174,7 @@ def test_placement_steers_round_an_obstacle():
     placed = line @ np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]]).T + offset
     assert exact_clearance(room, placed).min() > 0.9  # room for 1 m either side, away from the pillar
     tiny = Scene([Box([1.5, 1.5, 1.5], [1.5, 1.5, 1.5], (wall,), inward=True)], name="cupboard")
-    with pytest.raises(InputError, match="paper-sq1-ell as a square lap does not fit scene 'cupboard'"):
+    with pytest.raises(InputError, match="^paper-sq1-ell, even as a square lap, does not fit scene 'cupboard'"):
         paper_trajectory("paper-sq1", "ell", tiny)
 
 

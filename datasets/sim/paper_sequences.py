@@ -224,15 +224,17 @@ def paper_trajectory(name: str, light: str, scene: Scene, camera_height: float =
     """T_world_cam of IR1 at 30 Hz for paper sequence `name` under `light`, placed on `scene`'s free floor; planar
     (a level camera at a fixed height, as the paper's Vicon truth). InputError if the path does not fit the room."""
     target = paper_target(name, light)
-    floor, label = free_floor(scene), target.name
+    floor = free_floor(scene)
     aspects = ASPECTS if target.laps else ASPECTS[:1]
     for k, aspect in enumerate(aspects):
+        last = k == len(aspects) - 1
         p = plan(target, aspect)
         try:
-            theta, offset = place_path(floor, p.xy, label + (" as a square lap" if target.laps and aspect == 1 else ""))
+            label = f"{target.name}, even as a square lap," if last and k else target.name
+            theta, offset = place_path(floor, p.xy, label)
             break
         except InputError:
-            if k == len(aspects) - 1:
+            if last:
                 raise
     t = np.arange(int(round(target.duration_s * FPS)) + 1) / FPS
     s = arc_length_at(p, t)
