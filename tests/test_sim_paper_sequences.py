@@ -10,7 +10,7 @@ import pytest
 
 import slam.cli
 from datasets.errors import InputError
-from datasets.sim.free_floor import CLEARANCE_M, ROBOT_TOP_M, free_floor, place_path
+from datasets.sim.free_floor import ROBOT_TOP_M, free_floor, place_path
 from datasets.sim.paper_sequences import PAPER_SEQUENCES, TARGETS, paper_target, paper_trajectory
 from datasets.sim.scene import Box, Scene, uniform_material
 from datasets.sim.scenes import SCENE_NAMES, make_scene
@@ -61,11 +61,12 @@ def test_matches_the_recording(seq, light):
     assert np.allclose(np.diff(traj.t), 1 / 30) and traj.t[0] == 100.0
     assert traj.t[-1] - traj.t[0] == pytest.approx(target.duration_s, abs=1 / 30)
     assert len(traj) == round(target.duration_s * 30) + 1
-    assert path_length(traj) == pytest.approx(target.path_m, rel=0.10)
+    # the issue asks for the path within 10 %; the design meets all four figures much closer than that
+    assert path_length(traj) == pytest.approx(target.path_m, rel=0.02)
     v = speeds(traj)
-    assert v[v > 0.05].mean() == pytest.approx(target.speed_mps, rel=0.05)
+    assert v[v > 0.05].mean() == pytest.approx(target.speed_mps, rel=0.03)
     yaw_rate = np.degrees(np.abs(np.diff(yaw(traj)))) * 30
-    assert yaw_rate.max() == pytest.approx(target.peak_yaw_dps, rel=0.10)
+    assert yaw_rate.max() == pytest.approx(target.peak_yaw_dps, rel=0.02)
     # it also stands still for a while, as the recording's duration is longer than its driving
     assert np.mean(v < 0.05) > 0.02
 
@@ -141,7 +142,8 @@ def test_fits_every_room_or_names_it(room):
             assert seq != "fb"  # every room has space for the straights
             continue
         fitted.append((seq, light))
-        assert exact_clearance(scene(room), run.trajectory.positions[:, :2]).min() >= CLEARANCE_M - 1e-9
+        # the scenes' contract for where the robot drives: every object at least 0.4 m away
+        assert exact_clearance(scene(room), run.trajectory.positions[:, :2]).min() >= 0.4 - 1e-9
     if room in ("test-lab", "test-warehouse"):
         assert fitted == VARIANTS  # the reserved rooms a paper-protocol bench needs all of them in
 
