@@ -10,7 +10,7 @@ weave of a few degrees) give the real run's peak yaw rate. SQ laps go anticlockw
 corners (clothoid easing in and out of a circular arc whose radius gives the peak yaw rate at cruise speed), starting
 and ending at rest mid-way along a long side. The robot stands still for the rest of the recording's duration,
 split between the start, the FB reversal and the end. Each path is placed where it keeps farthest from the room's
-obstacles (datasets.sim.free_floor).
+obstacles (datasets.sim.free_floor), a lap made squarer where a room has no space for 5:3.
 """
 from __future__ import annotations
 
