@@ -62,7 +62,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compression", default="none", choices=["none", "bz2", "lz4"],
                    help="ROS1 chunk compression (realsense-ros layout only; librealsense players need 'none')")
     p.add_argument("--speed", type=float, default=None,
-                   help="robot cruise speed (m/s) for fb/sq1/sq2, default 0.4; paper sequences drive at the paper's")
+                   help=f"robot cruise speed (m/s) for fb/sq1/sq2, default {RobotMotion.speed:g}; paper sequences "
+                        "drive at the paper's")
     p.add_argument("--height", type=float, default=0.45, help="camera height above the floor (m)")
 
 
@@ -88,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     scene = make_scene(args.scene)
     lighting = lighting_preset(args.light, args.laser_power)
     sim_rig = d455_rig()
-    motion = RobotMotion(camera_height=args.height, **({} if args.speed is None else {"speed": args.speed}))
+    motion = RobotMotion(speed=RobotMotion.speed if args.speed is None else args.speed, camera_height=args.height)
     paper = None
     if args.seq in PAPER_NAMES:
         paper = paper_trajectory(args.seq, args.light, scene, args.height, t0=T0)
