@@ -25,6 +25,7 @@ from datasets.frame import Frame
 # the valid-depth pixels, 5 % + 3 cm under 1 % (the strip out of the colour camera's view included).
 OCCLUSION_RELATIVE = 0.05
 OCCLUSION_ABS = 0.03  # metres
+MIN_VALID_TARGET = 0.05  # a pair whose mask covers less of the image than this is not worth training on
 
 _BROWN_CONRADY = {"plumb_bob", "brown_conrady", "rational_polynomial", "modified_brown_conrady",
                   "inverse_brown_conrady"}
@@ -116,7 +117,8 @@ def build_pair(frame: Frame, rig: Rig) -> TrainingPair | None:
     return TrainingPair(frame.ir, target, mask, frame.t, frame.index)
 
 
-def pairs_from_frames(frames: Iterable[Frame], rig: Rig, every: int = 1, min_valid: float = 0.05) -> Iterator[TrainingPair]:
+def pairs_from_frames(frames: Iterable[Frame], rig: Rig, every: int = 1,
+                      min_valid: float = MIN_VALID_TARGET) -> Iterator[TrainingPair]:
     """Pairs of every `every`-th usable frame whose mask covers at least `min_valid` of the image."""
     usable = 0
     for frame in frames:

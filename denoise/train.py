@@ -1,6 +1,7 @@
 """Training of the learned denoisers, on one process or many under torchrun.
 
-clear-ir and unet learn from pairs (dotted IR1 → colour warped into IR1) with DenoiseLoss, and with
+clear-ir and unet learn from pairs (dotted IR1 → colour warped into IR1; on recordings in the emitter on/off mode,
+the on frame or its projector-only image → the off frames: datasets.onoff_pairs) with DenoiseLoss, and with
 `temporal_weight` from consecutive pairs with denoise.temporal's term added; zero-dce learns from the colour frames
 alone with its zero-reference losses. Adam with a per-step cosine decay, early stopping on the
 validation loss, a checkpoint after every epoch (model, optimiser, scheduler, epoch, early-stopping state, every
@@ -33,6 +34,7 @@ from tqdm import tqdm
 
 from datasets.atomic import atomic_path, atomic_write_text
 from datasets.errors import InputError
+from datasets.onoff_pairs import PAIR_INPUTS, PAIR_TARGETS, PairOptions
 from denoise.augment import AugmentConfig
 from denoise.exposure import CLIP_QUANTILE
 from denoise.loss import DenoiseLoss, DenoiseLossConfig
@@ -76,6 +78,8 @@ class TrainConfig:
     # of init_weights, else 1. More than init_weights takes: its first convolution widened (weights.with_input_frames)
     prior: bool | None = None  # clear-ir: predict a residual on the classical reconstruction (ClearIRConfig.prior);
     # None: on for clear-ir. Off trains the paper's network
+    pair_target: str | None = None  # clear-ir/unet on recordings in the emitter on/off mode (datasets.onoff_pairs):
+    pair_input: str | None = None  # off|color and dark|lit|both; None: the off frames, both inputs
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     loss: DenoiseLossConfig = field(default_factory=DenoiseLossConfig)
 
@@ -207,11 +211,26 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
         raise InputError("--prior classical: for clear-ir only (the U-Net is the paper's baseline)")
     if (config.input_frames or 1) > 1 and config.temporal_weight > 0:
         raise InputError("--input-frames above 1 and --temporal-weight cannot be combined yet")
+    for flag, value, choices in (("--pair-target", config.pair_target, PAIR_TARGETS),
+                                 ("--pair-input", config.pair_input, PAIR_INPUTS)):
+        if value is not None and (value not in choices or config.model not in PAIRED_MODELS):
+            raise InputError(f"{flag} {value}: one of {', '.join(choices)}, for {' or '.join(PAIRED_MODELS)} only")
+    if _pair_options(config).needs_off_frames and config.temporal_weight > 0:
+        raise InputError("--temporal-weight trains on colour-warp pairs: it cannot be combined with --pair-target off "
+                         "or --pair-input dark|both yet")
     checkpoint_path = Path(config.out_dir) / CHECKPOINT
     if checkpoint_path.exists() and not config.resume:
         raise InputError(f"{checkpoint_path}: a training run is already here; pass --resume or choose another --out")
     if config.resume and not checkpoint_path.is_file():
         raise InputError(f"{checkpoint_path}: no checkpoint to resume from")
+
+
+def _pair_options(config: TrainConfig) -> PairOptions:
+    """The pairs the recordings give; with the temporal term, the colour-warp pairs it is trained on, validation
+    included."""
+    if config.temporal_weight > 0:
+        return PairOptions(config.pair_target or "color", config.pair_input or "lit", config.seed)
+    return PairOptions(config.pair_target, config.pair_input, config.seed)
 
 
 def _batches(ctx: _Distributed, loader: DataLoader, desc: str):
@@ -260,16 +279,19 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean, exposure_clip=clip)
         exposure = config.exposure_mean
     net = net.to(ctx.device)
+    pairs = _pair_options(config)
     if config.temporal_weight > 0:
         train_set = TemporalCropDataset([s for q in train_sequences
                                          for s in load_temporal_sources(q, config.every, exposure, config.image_scale, clip)],
                                         config.crop, config.seed, config.augment, config.crops_per_frame)
     else:
         train_set = CropDataset([s for q in train_sequences
-                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip)],
+                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip,
+                                                       pairs)],
                                 config.crop, config.seed, config.augment, config.crops_per_frame)
     val_set = CropDataset([s for q in val_sequences
-                           for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip)],
+                           for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip,
+                                                 pairs)],
                           config.crop, config.seed, None, config.crops_per_frame)
     sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
     loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)

@@ -1,5 +1,5 @@
-"""`slam train-denoiser`: train clear-ir, unet (pairs from emitter-on IR1, depth and colour) or zero-dce (colour
-frames) on recordings; scale out with `torchrun --nproc_per_node N -m slam.cli train-denoiser ...`."""
+"""`slam train-denoiser`: train clear-ir, unet (pairs from emitter-on IR1, depth and colour, or from the emitter on/off
+mode's consecutive frames: docs/denoiser-pairs.md) or zero-dce (colour frames) on recordings; scale out with `torchrun --nproc_per_node N -m slam.cli train-denoiser ...`."""
 from __future__ import annotations
 
 import argparse
@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from datasets.errors import InputError
+from datasets.onoff_pairs import PAIR_INPUTS, PAIR_TARGETS
 from datasets.training_inputs import TrainingInput, check_training_scene, resolve_input
 from denoise.loss import LOSS_TERMS, DenoiseLossConfig, parse_loss_weights
 from denoise.perceptual import DEFAULT_EXTRACTOR, FEATURE_EXTRACTORS
@@ -66,6 +67,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prior", choices=("classical", "none"), default=None,
                         help="clear-ir: predict a residual on the classical reconstruction of the frame, so the "
                              "untrained network outputs it (default: classical); none trains the paper's network")
+    parser.add_argument("--pair-target", choices=PAIR_TARGETS, default=None,
+                        help="clear-ir/unet, recordings in the emitter on/off mode: the target is the emitter-off "
+                             "frames beside each emitter-on one (off) or its colour frame warped into IR1 (color); "
+                             "default: off there, colour elsewhere")
+    parser.add_argument("--pair-input", choices=PAIR_INPUTS, default=None,
+                        help="clear-ir/unet, recordings in the emitter on/off mode: the input is on − off re-exposed "
+                             "with sensor noise, as in the dark (dark), the emitter-on frame (lit), or a pair of "
+                             "each (both); default: both there, the emitter-on frame elsewhere")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
                         help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
@@ -99,7 +108,7 @@ def _sequence(item: TrainingInput) -> Sequence:
         with open_recording(item.recording) as again:
             return again.ground_truth
 
-    return Sequence(item.name, recording.rig, frames, ground_truth)
+    return Sequence(item.name, recording.rig, frames, ground_truth, str(item.recording))
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -122,6 +131,7 @@ def training_config(args: argparse.Namespace) -> TrainConfig:
         device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
         image_scale=args.image_scale, stop_after=args.stop_after, temporal_weight=args.temporal_weight,
         input_frames=args.input_frames, prior=None if args.prior is None else args.prior == "classical",
+        pair_target=args.pair_target, pair_input=args.pair_input,
         loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,
                                perceptual_weights=args.perceptual_weights),
     )

@@ -20,7 +20,8 @@ from torch.utils.data import Dataset
 from datasets.camera import Rig
 from datasets.errors import InputError
 from datasets.frame import Frame
-from datasets.pairs import build_pair, pairs_from_frames
+from datasets.onoff_pairs import PairOptions, training_pair_streams
+from datasets.pairs import build_pair
 from datasets.trajectory import Trajectory
 from denoise.augment import AugmentConfig, crop_transform, warp_crop, warp_mask
 from denoise.exposure import exposure_gain
@@ -38,6 +39,10 @@ class Sequence:
     rig: Rig
     frames: Callable[[], Iterable[Frame]]
     ground_truth: Callable[[], Trajectory | None] = lambda: None  # T_world_cam of IR1, for the temporal term
+    source: str = ""  # the recording's path, for errors (default: the name)
+
+    def __post_init__(self) -> None:
+        self.source = self.source or self.name
 
 
 @dataclass
@@ -86,24 +91,28 @@ def _with_earlier(pairs: list, every: int, input_frames: int) -> list[tuple[np.n
 
 
 def load_sources(sequence: Sequence, paired: bool, every: int = 1, exposure_mean: float | None = None,
-                 image_scale: float = 1.0, input_frames: int = 1, exposure_clip: float | None = None
-                 ) -> list[CropSource]:
-    """Crop sources of one sequence: training pairs (IR1 input, warped colour target, mask) when `paired`, else
-    the colour frames alone (the zero-reference training of Zero-DCE). `exposure_mean`: the model's input
-    normalisation, whose gain is taken over each whole frame (denoise.exposure; the newest, for several).
-    `image_scale`: every image area-resized by it first, as `slam run` resizes the frames it feeds the frontend
-    (slam.frontends). `input_frames` > 1: each input is H×W×input_frames, the frame and the usable ones before it."""
-    if paired and input_frames > 1:
-        scaled = [dataclasses.replace(p, ir=_scaled(p.ir, image_scale)) for p in
-                  pairs_from_frames(sequence.frames(), sequence.rig)]
-        sources = [CropSource(ir, _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale),
-                              exposure_gain(ir[..., 0], exposure_mean, exposure_clip))
-                   for ir, p in _with_earlier(scaled, every, input_frames)]
-    elif paired:
-        pairs = [(_scaled(p.ir, image_scale), _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale))
-                 for p in pairs_from_frames(sequence.frames(), sequence.rig, every)]
-        sources = [CropSource(ir, target, mask, exposure_gain(ir, exposure_mean, exposure_clip))
-                   for ir, target, mask in pairs]
+                 image_scale: float = 1.0, input_frames: int = 1, exposure_clip: float | None = None,
+                 pairs: PairOptions = PairOptions()) -> list[CropSource]:
+    """Crop sources of one sequence: training pairs when `paired` (datasets.onoff_pairs: on/off pairs of a recording
+    in the emitter on/off mode, else IR1 input, warped colour target, mask), else the colour frames alone (the
+    zero-reference training of Zero-DCE). `exposure_mean`: the model's input normalisation, whose gain is taken over
+    each whole frame (denoise.exposure; the newest, for several). `image_scale`: every image area-resized by it
+    first, as `slam run` resizes the frames it feeds the frontend (slam.frontends). `input_frames` > 1: each input
+    is H×W×input_frames, the frame and the usable ones before it (of the same input kind)."""
+    if paired:
+        streams = training_pair_streams(sequence.frames(), sequence.rig, sequence.source, sequence.name, pairs,
+                                        1 if input_frames > 1 else every)
+        if input_frames > 1:
+            sources = [CropSource(ir, _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale),
+                                  exposure_gain(ir[..., 0], exposure_mean, exposure_clip))
+                       for stream in streams
+                       for ir, p in _with_earlier([dataclasses.replace(p, ir=_scaled(p.ir, image_scale))
+                                                   for p in stream], every, input_frames)]
+        else:
+            scaled = [(_scaled(p.ir, image_scale), _scaled(p.target, image_scale), _scaled_mask(p.mask, image_scale))
+                      for stream in streams for p in stream]
+            sources = [CropSource(ir, target, mask, exposure_gain(ir, exposure_mean, exposure_clip))
+                       for ir, target, mask in scaled]
     else:
         colour = [f.color for f in sequence.frames() if f.color is not None]
         sources = [CropSource(_scaled(c, image_scale)) for c in colour[::every]]
