@@ -22,6 +22,7 @@ import io
 import json
 import os
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,6 +73,8 @@ class TrainConfig:
     init_weights: str | None = None  # start from these weights (fine-tuning) with a fresh optimiser and schedule
     stop_after: int | None = None  # end this invocation after this many epochs in all (the schedule still spans
     # `epochs`): CPU training in chunks, continued later with resume
+    stop_after_minutes: float | None = None  # end this invocation before an epoch that would end later than this
+    # many minutes after it began (judged by its slowest epoch); the schedule still spans `epochs`
     temporal_weight: float = 0.0  # clear-ir/unet: weight of denoise.temporal's term (> 0: train on consecutive
     # frames with ground-truth poses; validation stays the plain loss, comparable across runs)
     input_frames: int | None = None  # clear-ir/unet: frames the network sees (UNetConfig.input_frames); None: those
@@ -200,6 +203,8 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
                         ("--patience", config.patience), ("--stop-after", config.stop_after or 1)):
         if value < 1:
             raise InputError(f"{flag} {value}: must be at least 1")
+    if config.stop_after_minutes is not None and not config.stop_after_minutes > 0:
+        raise InputError(f"--stop-after-minutes {config.stop_after_minutes}: must be above 0")
     if not 0 < config.image_scale <= 1:
         raise InputError(f"--image-scale {config.image_scale}: expected a scale in (0, 1]")
     if config.temporal_weight < 0 or (config.temporal_weight > 0 and config.model not in PAIRED_MODELS):
@@ -233,6 +238,16 @@ def _pair_options(config: TrainConfig) -> PairOptions:
     return PairOptions(config.pair_target, config.pair_input, config.seed)
 
 
+def _out_of_time(ctx: _Distributed, config: TrainConfig, began: float, slowest_epoch: float) -> bool:
+    """Whether one more epoch would end past config.stop_after_minutes; every rank takes the slowest rank's view."""
+    if config.stop_after_minutes is None or slowest_epoch == 0.0:
+        return False
+    t = torch.tensor([time.monotonic() - began + slowest_epoch], dtype=torch.float64, device=ctx.device)
+    if ctx.world > 1:
+        dist.all_reduce(t, op=dist.ReduceOp.MAX)
+    return float(t) > 60.0 * config.stop_after_minutes
+
+
 def _batches(ctx: _Distributed, loader: DataLoader, desc: str):
     for batch in tqdm(loader, desc=desc, disable=not ctx.main, leave=False, dynamic_ncols=True):
         yield {k: v.to(ctx.device, non_blocking=True) for k, v in batch.items()}
@@ -242,6 +257,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
           command: str | None = None) -> TrainResult | None:
     """Train `config.model` on the crops of `train_sequences`, validating on `val_sequences`. Returns the result
     on the main process (None on the other ranks)."""
+    began = time.monotonic()
     _check(config, train_sequences, val_sequences)
     ctx = _init_distributed(config.device)
     out = Path(config.out_dir)
@@ -316,8 +332,10 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         _set_rng_state(ctx, ckpt["rng"])
 
     last_epoch = min(config.epochs, config.stop_after or config.epochs)
-    while state["epoch"] < last_epoch and state["bad_epochs"] < config.patience:
-        epoch = state["epoch"]
+    slowest_epoch = 0.0
+    while (state["epoch"] < last_epoch and state["bad_epochs"] < config.patience
+           and not _out_of_time(ctx, config, began, slowest_epoch)):
+        epoch, epoch_began = state["epoch"], time.monotonic()
         train_set.set_epoch(epoch)
         sampler.set_epoch(epoch)
         model.train()
@@ -358,6 +376,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
             _write_log(out, state["history"], config.model)
             tqdm.write(f"{config.model} epoch {epoch + 1}: train {train_loss:.4f}  val {val_loss:.4f}"
                        + ("  (best)" if improved else ""), file=sys.stderr)
+        slowest_epoch = max(slowest_epoch, time.monotonic() - epoch_began)
 
     result = None
     if ctx.main:

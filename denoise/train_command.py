@@ -79,6 +79,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop-after", type=int, default=None, metavar="EPOCHS",
                         help="end this invocation after EPOCHS epochs in all, writing the best weights and their record; "
                              "the learning-rate schedule still spans --epochs, and --resume continues later")
+    parser.add_argument("--stop-after-minutes", type=float, default=None, metavar="M",
+                        help="as --stop-after, before an epoch that would end more than M minutes after this "
+                             "invocation began (judged by its slowest epoch so far; data loading counts)")
 
 
 def _exposure(text: str) -> float | None:
@@ -129,7 +132,8 @@ def training_config(args: argparse.Namespace) -> TrainConfig:
         model=args.model, out_dir=args.out, epochs=args.epochs, batch_size=args.batch_size, crop=args.crop,
         crops_per_frame=args.crops_per_frame, every=args.every, lr=args.lr, patience=args.patience, seed=args.seed,
         device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
-        image_scale=args.image_scale, stop_after=args.stop_after, temporal_weight=args.temporal_weight,
+        image_scale=args.image_scale, stop_after=args.stop_after,
+        stop_after_minutes=args.stop_after_minutes, temporal_weight=args.temporal_weight,
         input_frames=args.input_frames, prior=None if args.prior is None else args.prior == "classical",
         pair_target=args.pair_target, pair_input=args.pair_input,
         loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,

@@ -298,6 +298,16 @@ def test_training_in_chunks_equals_one_run(tmp_path):
     assert rest.epochs_run == 3 and rest.sha256 == whole.sha256
 
 
+def test_a_time_budget_ends_the_invocation_before_an_epoch_that_would_overrun_it(tmp_path):
+    """--stop-after-minutes: the first epoch always runs, the next only where the slowest epoch so far still fits."""
+    short = run_training(tmp_path / "short", epochs=3, stop_after_minutes=1e-4)  # 6 ms: no second epoch fits
+    assert short.epochs_run == 1 and (tmp_path / "short" / "clear-ir.json").is_file()
+    rest = run_training(tmp_path / "short", epochs=3, resume=True, stop_after_minutes=60.0)
+    assert rest.epochs_run == 3 and rest.sha256 == run_training(tmp_path / "whole", epochs=3).sha256
+    with pytest.raises(InputError, match="--stop-after-minutes 0"):
+        run_training(tmp_path / "bad", stop_after_minutes=0.0)
+
+
 def test_exposure_mean_flag_takes_a_mean_in_0_1_or_off():
     assert train_command._exposure("off") is None and train_command._exposure("0.35") == 0.35
     for bad in ("0", "1.5", "bright"):
