@@ -12,8 +12,9 @@
 # Expected time: reading and pairing recipes/denoise_data.sh's 42 sequences (1680 frames) takes 1-2 minutes of CPU
 #   in each process; the epochs then run until the 9.5-minute mark. Not yet timed on a GPU: the first GPU run's
 #   log.csv and clear-ir.json (epochs_run) give the epochs that fit, to set --epochs by.
-# DENOISE_GPU_TINY=1: a smoke test on the CPU (one process, 1 epoch of 32-pixel crops, batches of 2), seconds on a
-#   couple of small sequences. GPUS=N overrides the GPU count; PYTHON the interpreter.
+# DENOISE_GPU_TINY=1: a smoke test on the CPU (1 epoch of 32-pixel crops, batches of 2), seconds on a couple of
+#   small sequences; with GPUS=2 as two processes under torchrun (gloo). GPUS=N overrides the GPU count; PYTHON the
+#   interpreter.
 set -euo pipefail
 data=${1:?usage: recipes/denoise_train_gpu.sh DATA_DIR RUNS_DIR [slam train-denoiser flags]}
 runs=${2:?usage: recipes/denoise_train_gpu.sh DATA_DIR RUNS_DIR [slam train-denoiser flags]}
@@ -22,7 +23,7 @@ cd "$(dirname "$0")/.."
 python=${PYTHON:-python}
 out="$runs/clear-ir-gpu"
 if [ "${DENOISE_GPU_TINY:-0}" = 1 ]; then
-  gpus=1
+  gpus=${GPUS:-1}
   sizes=(--device cpu --threads 1 --epochs 1 --batch-size 2 --crop 32 --crops-per-frame 1)
 else
   gpus=${GPUS:-$("$python" -c "import torch; print(torch.cuda.device_count())")}
