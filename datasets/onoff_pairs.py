@@ -122,6 +122,7 @@ def _triples(frames: Iterable[Frame]) -> Iterator[tuple[Frame, Frame, Frame]]:
 
 def _onoff_pairs(frames: Iterable[Frame], rig: Rig, source: str, name: str, options: PairOptions,
                  every: int) -> list[list[TrainingPair]]:
+    """The pairs of every off, on, off run that passes the checks, one list per input kind (see the module)."""
     target_kind, input_kind = options.target or "off", options.input or "both"
     inputs = ("dark", "lit") if input_kind == "both" else (input_kind,)
     streams: list[list[TrainingPair]] = [[] for _ in inputs]
@@ -137,7 +138,6 @@ def _onoff_pairs(frames: Iterable[Frame], rig: Rig, source: str, name: str, opti
         if apparent_motion(before.ir, after.ir) > MAX_MOTION_PX:
             drops.moved += 1
             continue
-        off = 0.5 * (before.ir.astype(np.float32) + after.ir.astype(np.float32))
         if target_kind == "color":
             warped = build_pair(on, rig)
             if warped is None or warped.mask.mean() < MIN_VALID_TARGET:
@@ -145,6 +145,7 @@ def _onoff_pairs(frames: Iterable[Frame], rig: Rig, source: str, name: str, opti
                 continue
             target, mask = warped.target, warped.mask
         else:
+            off = 0.5 * (before.ir.astype(np.float32) + after.ir.astype(np.float32))
             target, mask = np.rint(off).astype(np.uint8), np.ones(off.shape, bool)
         usable += 1
         if (usable - 1) % every:
