@@ -17,7 +17,7 @@ from datasets.sim.truth import TruthReader
 from denoise import train_command
 from denoise.synthetic import dot_pattern, synthetic_albedo, synthetic_sequence
 from denoise.train import TrainConfig, train
-from denoise.train_data import Sequence
+from denoise.train_data import Sequence, load_sources
 
 ROOT = Path(__file__).resolve().parents[1]
 H, W = 96, 128
@@ -180,6 +180,17 @@ def test_colour_target_of_an_alternating_recording():
         frame.color = None
     with pytest.raises(InputError, match=r"room\.bag: --pair-target color: no emitter-on frame with depth and colour"):
         training_pair_streams(s.frames, rig, "room.bag", "room", PairOptions(target="color"))
+
+
+def test_several_input_frames_stack_the_earlier_pairs_of_the_same_input_kind():
+    s = Stream(n=9)
+    dark, lit = streams(s)
+    sources = load_sources(Sequence("room", None, lambda: s.frames), True, input_frames=2)
+    assert len(sources) == 6 and all(c.input.shape == (H, W, 2) for c in sources)
+    for kind, (first, second, third) in zip((dark, lit), (sources[:3], sources[3:])):
+        assert np.array_equal(second.input[..., 0], kind[1].ir) and np.array_equal(second.input[..., 1], kind[0].ir)
+        assert np.array_equal(first.input[..., 1], kind[0].ir)  # the first pair stands in for the ones before it
+        assert np.array_equal(third.target, kind[2].target)
 
 
 def test_pair_flags_are_checked_before_training(tmp_path):
