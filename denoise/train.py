@@ -296,19 +296,19 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         exposure = config.exposure_mean
     net = net.to(ctx.device)
     pairs = _pair_options(config)
+
+    def crop_sources(sequences: list[Sequence]) -> list:
+        return [s for q in sequences
+                for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip, pairs)]
+
     if config.temporal_weight > 0:
         train_set = TemporalCropDataset([s for q in train_sequences
                                          for s in load_temporal_sources(q, config.every, exposure, config.image_scale, clip)],
                                         config.crop, config.seed, config.augment, config.crops_per_frame)
     else:
-        train_set = CropDataset([s for q in train_sequences
-                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip,
-                                                       pairs)],
-                                config.crop, config.seed, config.augment, config.crops_per_frame)
-    val_set = CropDataset([s for q in val_sequences
-                           for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip,
-                                                 pairs)],
-                          config.crop, config.seed, None, config.crops_per_frame)
+        train_set = CropDataset(crop_sources(train_sequences), config.crop, config.seed, config.augment,
+                                config.crops_per_frame)
+    val_set = CropDataset(crop_sources(val_sequences), config.crop, config.seed, None, config.crops_per_frame)
     sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
     loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)
     val_loader = DataLoader(val_set, config.batch_size, sampler=DistributedSampler(val_set, ctx.world, ctx.rank,

@@ -27,9 +27,13 @@ if [ "${DENOISE_GPU_TINY:-0}" = 1 ]; then
   sizes=(--device cpu --threads 1 --epochs 1 --batch-size 2 --crop 32 --crops-per-frame 1)
 else
   gpus=${GPUS:-$("$python" -c "import torch; print(torch.cuda.device_count())")}
-  [ "$gpus" -ge 1 ] || { echo "recipes/denoise_train_gpu.sh: no CUDA GPU here (DENOISE_GPU_TINY=1 for the CPU)" >&2; exit 2; }
+  if [ "$gpus" -lt 1 ]; then
+    echo "recipes/denoise_train_gpu.sh: no CUDA GPU here (DENOISE_GPU_TINY=1 for the CPU)" >&2
+    exit 2
+  fi
   threads=$(( $(nproc) / gpus > 1 ? $(nproc) / gpus : 1 ))
-  sizes=(--device cuda --threads "$threads" --epochs 12 --batch-size 16 --crop 128 --crops-per-frame 8 --stop-after-minutes 9.5)
+  sizes=(--device cuda --threads "$threads" --epochs 12 --batch-size 16 --crop 128 --crops-per-frame 8
+         --stop-after-minutes 9.5)
 fi
 launch=("$python" -m slam.cli)
 [ "$gpus" -gt 1 ] && launch=("$python" -m torch.distributed.run --standalone --nproc_per_node "$gpus" -m slam.cli)
