@@ -1,6 +1,7 @@
 """Training of the learned denoisers, on one process or many under torchrun.
 
-clear-ir and unet learn from pairs (dotted IR1 → colour warped into IR1) with DenoiseLoss, and with
+clear-ir and unet learn from pairs (dotted IR1 → colour warped into IR1; on recordings in the emitter on/off mode,
+the on frame or its projector-only image → the off frames: datasets.onoff_pairs) with DenoiseLoss, and with
 `temporal_weight` from consecutive pairs with denoise.temporal's term added; zero-dce learns from the colour frames
 alone with its zero-reference losses. Adam with a per-step cosine decay, early stopping on the
 validation loss, a checkpoint after every epoch (model, optimiser, scheduler, epoch, early-stopping state, every
@@ -21,6 +22,7 @@ import io
 import json
 import os
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,6 +35,7 @@ from tqdm import tqdm
 
 from datasets.atomic import atomic_path, atomic_write_text
 from datasets.errors import InputError
+from datasets.onoff_pairs import PAIR_INPUTS, PAIR_TARGETS, PairOptions
 from denoise.augment import AugmentConfig
 from denoise.exposure import CLIP_QUANTILE
 from denoise.loss import DenoiseLoss, DenoiseLossConfig
@@ -70,12 +73,16 @@ class TrainConfig:
     init_weights: str | None = None  # start from these weights (fine-tuning) with a fresh optimiser and schedule
     stop_after: int | None = None  # end this invocation after this many epochs in all (the schedule still spans
     # `epochs`): CPU training in chunks, continued later with resume
+    stop_after_minutes: float | None = None  # end this invocation before an epoch that would end later than this
+    # many minutes after it began (judged by its slowest epoch); the schedule still spans `epochs`
     temporal_weight: float = 0.0  # clear-ir/unet: weight of denoise.temporal's term (> 0: train on consecutive
     # frames with ground-truth poses; validation stays the plain loss, comparable across runs)
     input_frames: int | None = None  # clear-ir/unet: frames the network sees (UNetConfig.input_frames); None: those
     # of init_weights, else 1. More than init_weights takes: its first convolution widened (weights.with_input_frames)
     prior: bool | None = None  # clear-ir: predict a residual on the classical reconstruction (ClearIRConfig.prior);
     # None: on for clear-ir. Off trains the paper's network
+    pair_target: str | None = None  # clear-ir/unet on recordings in the emitter on/off mode (datasets.onoff_pairs):
+    pair_input: str | None = None  # off|color and dark|lit|both; None: the off frames, both inputs
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     loss: DenoiseLossConfig = field(default_factory=DenoiseLossConfig)
 
@@ -196,6 +203,8 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
                         ("--patience", config.patience), ("--stop-after", config.stop_after or 1)):
         if value < 1:
             raise InputError(f"{flag} {value}: must be at least 1")
+    if config.stop_after_minutes is not None and not config.stop_after_minutes > 0:
+        raise InputError(f"--stop-after-minutes {config.stop_after_minutes}: must be above 0")
     if not 0 < config.image_scale <= 1:
         raise InputError(f"--image-scale {config.image_scale}: expected a scale in (0, 1]")
     if config.temporal_weight < 0 or (config.temporal_weight > 0 and config.model not in PAIRED_MODELS):
@@ -207,11 +216,36 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
         raise InputError("--prior classical: for clear-ir only (the U-Net is the paper's baseline)")
     if (config.input_frames or 1) > 1 and config.temporal_weight > 0:
         raise InputError("--input-frames above 1 and --temporal-weight cannot be combined yet")
+    for flag, value, choices in (("--pair-target", config.pair_target, PAIR_TARGETS),
+                                 ("--pair-input", config.pair_input, PAIR_INPUTS)):
+        if value is not None and (value not in choices or config.model not in PAIRED_MODELS):
+            raise InputError(f"{flag} {value}: one of {', '.join(choices)}, for {' or '.join(PAIRED_MODELS)} only")
+    if _pair_options(config).needs_off_frames and config.temporal_weight > 0:
+        raise InputError("--temporal-weight trains on colour-warp pairs: it cannot be combined with --pair-target off "
+                         "or --pair-input dark|both yet")
     checkpoint_path = Path(config.out_dir) / CHECKPOINT
     if checkpoint_path.exists() and not config.resume:
         raise InputError(f"{checkpoint_path}: a training run is already here; pass --resume or choose another --out")
     if config.resume and not checkpoint_path.is_file():
         raise InputError(f"{checkpoint_path}: no checkpoint to resume from")
+
+
+def _pair_options(config: TrainConfig) -> PairOptions:
+    """The pairs the recordings give; with the temporal term, the colour-warp pairs it is trained on, validation
+    included."""
+    if config.temporal_weight > 0:
+        return PairOptions(config.pair_target or "color", config.pair_input or "lit", config.seed)
+    return PairOptions(config.pair_target, config.pair_input, config.seed)
+
+
+def _out_of_time(ctx: _Distributed, config: TrainConfig, began: float, slowest_epoch: float) -> bool:
+    """Whether one more epoch would end past config.stop_after_minutes; every rank takes the slowest rank's view."""
+    if config.stop_after_minutes is None or slowest_epoch == 0.0:
+        return False
+    t = torch.tensor([time.monotonic() - began + slowest_epoch], dtype=torch.float64, device=ctx.device)
+    if ctx.world > 1:
+        dist.all_reduce(t, op=dist.ReduceOp.MAX)
+    return float(t) > 60.0 * config.stop_after_minutes
 
 
 def _batches(ctx: _Distributed, loader: DataLoader, desc: str):
@@ -223,6 +257,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
           command: str | None = None) -> TrainResult | None:
     """Train `config.model` on the crops of `train_sequences`, validating on `val_sequences`. Returns the result
     on the main process (None on the other ranks)."""
+    began = time.monotonic()
     _check(config, train_sequences, val_sequences)
     ctx = _init_distributed(config.device)
     out = Path(config.out_dir)
@@ -260,17 +295,20 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         net.config = dataclasses.replace(net.config, exposure_mean=config.exposure_mean, exposure_clip=clip)
         exposure = config.exposure_mean
     net = net.to(ctx.device)
+    pairs = _pair_options(config)
+
+    def crop_sources(sequences: list[Sequence]) -> list:
+        return [s for q in sequences
+                for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip, pairs)]
+
     if config.temporal_weight > 0:
         train_set = TemporalCropDataset([s for q in train_sequences
                                          for s in load_temporal_sources(q, config.every, exposure, config.image_scale, clip)],
                                         config.crop, config.seed, config.augment, config.crops_per_frame)
     else:
-        train_set = CropDataset([s for q in train_sequences
-                                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip)],
-                                config.crop, config.seed, config.augment, config.crops_per_frame)
-    val_set = CropDataset([s for q in val_sequences
-                           for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip)],
-                          config.crop, config.seed, None, config.crops_per_frame)
+        train_set = CropDataset(crop_sources(train_sequences), config.crop, config.seed, config.augment,
+                                config.crops_per_frame)
+    val_set = CropDataset(crop_sources(val_sequences), config.crop, config.seed, None, config.crops_per_frame)
     sampler = DistributedSampler(train_set, ctx.world, ctx.rank, shuffle=True, seed=config.seed, drop_last=True)
     loader = DataLoader(train_set, config.batch_size, sampler=sampler, drop_last=True)
     val_loader = DataLoader(val_set, config.batch_size, sampler=DistributedSampler(val_set, ctx.world, ctx.rank,
@@ -294,8 +332,10 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
         _set_rng_state(ctx, ckpt["rng"])
 
     last_epoch = min(config.epochs, config.stop_after or config.epochs)
-    while state["epoch"] < last_epoch and state["bad_epochs"] < config.patience:
-        epoch = state["epoch"]
+    slowest_epoch = 0.0
+    while (state["epoch"] < last_epoch and state["bad_epochs"] < config.patience
+           and not _out_of_time(ctx, config, began, slowest_epoch)):
+        epoch, epoch_began = state["epoch"], time.monotonic()
         train_set.set_epoch(epoch)
         sampler.set_epoch(epoch)
         model.train()
@@ -336,6 +376,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
             _write_log(out, state["history"], config.model)
             tqdm.write(f"{config.model} epoch {epoch + 1}: train {train_loss:.4f}  val {val_loss:.4f}"
                        + ("  (best)" if improved else ""), file=sys.stderr)
+        slowest_epoch = max(slowest_epoch, time.monotonic() - epoch_began)
 
     result = None
     if ctx.main:
