@@ -10,7 +10,7 @@ The reconstruction is `denoise.classical.remove_dots` written in torch ops: the 
 dots) where ambient light dominates, a normalised convolution of the dots' peak values (Knutsson & Westin 1993)
 where the dots dominate, blended by their local ratio. Two changes make it ONNX- and batch-friendly: square
 structuring elements instead of disks, and the envelope's brightness matched to the floor's by a mean over the lit
-pixels instead of a median. Kernel sizes are the 640×480 ones times `pixel_scale` (0.5 for the 320×240 frames that
+pixels instead of a median; and the result is scaled to one mean brightness (PRIOR_MEAN). Kernel sizes are the 640×480 ones times `pixel_scale` (0.5 for the 320×240 frames that
 `slam run` feeds the learned denoisers).
 """
 from __future__ import annotations
@@ -27,6 +27,9 @@ from denoise.classical import (DOT_SPACING_KERNEL, INTERPOLATION_SIGMA, PEAK_MIN
 PEAK_WINDOW = 5  # px at 640×480: a dot is the brightest pixel of this window
 PEAK_SMOOTHING_SIGMA = 1.0  # px at 640×480
 MIN_LIT_PIXELS = 100  # fewer ambient-lit pixels than this: the envelope keeps its own brightness
+PRIOR_MEAN = 0.45  # the reconstruction is scaled to this mean: the dots' envelope of a dark frame comes out near 0.7
+# and a lit frame's floor near 0.35, so without it the residual must first learn each light level's brightness (a
+# fine-tune from the paper's weights answered ELL frames with near-white after one epoch)
 
 
 def gaussian_blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -86,4 +89,6 @@ class ClassicalPrior(nn.Module):
         lit_count = lit.sum(dim=(2, 3), keepdim=True)
         lit_mean = (ambient_fraction * lit).sum(dim=(2, 3), keepdim=True) / lit_count.clamp_min(1.0)
         scale = torch.where(lit_count > self.min_lit, lit_mean, torch.ones_like(lit_mean))
-        return (weight * floor + (1.0 - weight) * scale * envelope).clamp(0.0, 1.0)
+        reconstruction = weight * floor + (1.0 - weight) * scale * envelope
+        brightness = reconstruction.mean(dim=(2, 3), keepdim=True).clamp_min(1.0 / 255.0)
+        return (reconstruction * (PRIOR_MEAN / brightness)).clamp(0.0, 1.0)
