@@ -1,9 +1,8 @@
 """The ceiling of a denoiser that sees the scene only where the projector's dots land, on rendered sequences.
 
 Each frame's clean target is kept only at the pixels the projector lights (the simulator's dot mask) and the gaps are
-filled by normalised convolution (Knutsson & Westin 1993): `gauss` a plain Gaussian fill, `depth` the same inside
-depth layers (a joint-bilateral fill on a coarse grid over log depth, after Chen, Paris & Durand 2007), so the fill
-does not bleed across depth edges. `K` frames: the samples of the frame and the K - 1 before it, moved into the
+filled by normalised convolution (denoise.fill): `gauss` a plain Gaussian fill, `depth` the same inside depth layers,
+so the fill does not bleed across depth edges. `K` frames: the samples of the frame and the K - 1 before it, moved into the
 frame by the depth and the ground-truth poses and z-tested against its depth. The result feeds the SLAM in place of
 the preprocessing (the bench's oracle path) and bench.frame_match_truth's counts. Scoring only: the dot mask and the
 clean target exist only in the simulator.
@@ -23,47 +22,10 @@ import numpy as np
 from datasets.bag_reader import open_recording
 from datasets.camera import Camera
 from datasets.sim.truth import TruthReader
+from denoise.fill import depth_fill, gauss_fill
 
 FILL_SIGMA = 3.5  # px at 640×480: half the dot spacing
-DEPTH_LAYERS = 16  # layers over the frame's log-depth range
 Z_TEST = 0.05  # a moved sample is kept where it lands within this share of the frame's own depth
-
-
-def _gauss(image: np.ndarray, sigma: float) -> np.ndarray:
-    return cv2.GaussianBlur(image, (0, 0), sigma)
-
-
-def gauss_fill(values: np.ndarray, counts: np.ndarray, sigma: float = FILL_SIGMA) -> np.ndarray:
-    """Normalised convolution of summed sample values over their counts."""
-    return _gauss(values, sigma) / np.maximum(_gauss(counts, sigma), 1e-6)
-
-
-def depth_fill(values: np.ndarray, counts: np.ndarray, depth: np.ndarray, sample_depth: np.ndarray,
-               sigma: float = FILL_SIGMA, layers: int = DEPTH_LAYERS) -> np.ndarray:
-    """Normalised convolution in depth layers: a sample weighs on a layer by a hat function of its log depth, each
-    pixel reads the layers about its own depth. Pixels without depth take the plain fill."""
-    valid = depth > 0
-    plain = gauss_fill(values, counts, sigma)
-    if valid.sum() < 100:
-        return plain
-    log_z = np.log(np.where(valid, depth, 1.0))
-    lo, hi = np.percentile(log_z[valid], (0.5, 99.5))
-    step = max((hi - lo) / (layers - 1), 1e-3)
-    log_s = np.log(np.where(sample_depth > 0, sample_depth, 1.0))
-    pos_s = np.clip((log_s - lo) / step, 0, layers - 1)
-    pos_p = np.clip((log_z - lo) / step, 0, layers - 1)
-    out = np.zeros_like(plain)
-    weight = np.zeros_like(plain)
-    for layer in range(layers):
-        hat_s = np.maximum(0.0, 1.0 - np.abs(pos_s - layer)) * (sample_depth > 0)
-        hat_p = np.maximum(0.0, 1.0 - np.abs(pos_p - layer)) * valid
-        if not hat_p.any():
-            continue
-        den = _gauss(counts * hat_s, sigma)
-        num = _gauss(values * hat_s, sigma)
-        out += hat_p * num / np.maximum(den, 1e-6)
-        weight += hat_p * (den > 1e-3)
-    return np.where(weight > 0.5, out / np.maximum(weight, 1e-6), plain).astype(np.float32)
 
 
 def moved_samples(camera: Camera, depth_j: np.ndarray, mask_j: np.ndarray, clean_j: np.ndarray,
@@ -104,10 +66,10 @@ def sampled_frames(seq: Path, fill: str, frames_used: int):
                 values, counts, depths = values + v, counts + c, depths + d
             counts32 = counts.astype(np.float32)
             if fill == "gauss":
-                image = gauss_fill(values.astype(np.float32), counts32)
+                image = gauss_fill(values.astype(np.float32), counts32, FILL_SIGMA)
             else:
                 image = depth_fill(values.astype(np.float32), counts32, depth.astype(np.float32),
-                                   (depths / np.maximum(counts, 1)).astype(np.float32))
+                                   (depths / np.maximum(counts, 1)).astype(np.float32), FILL_SIGMA)
             yield f.index, np.clip(np.round(image), 0, 255).astype(np.uint8)
 
 

@@ -51,11 +51,14 @@ def frame_images(seq: Path, frontend: str, scale: float | None, weights: Path | 
     with open_recording(seq / "seq.bag") as rec:
         cam, gt = rec.rig.ir1, rec.ground_truth
         size = (round(cam.width * s), round(cam.height * s))
+        view = cam.scaled(s) if s != 1 else cam
         for f in rec.frames(depth=True, color=False, ir2=False):
             if oracle:
                 image = truth.clean(f.index, size[::-1])
             else:
-                image = denoiser(cv2.resize(f.ir, size, interpolation=cv2.INTER_AREA) if s != 1 else f.ir)
+                depth = cv2.resize(f.depth, size, interpolation=cv2.INTER_NEAREST) if s != 1 else f.depth
+                image = denoiser.denoise_view(cv2.resize(f.ir, size, interpolation=cv2.INTER_AREA) if s != 1 else f.ir,
+                                              depth * rec.rig.depth_scale, view)
             out.append((f.t, image, f.depth.astype(np.float64) / 1000.0))  # Frame depth is millimetres
     return out, cam, gt
 

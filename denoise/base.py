@@ -48,14 +48,23 @@ class Denoiser(ABC):
     input_stream: ClassVar[str] = "ir"  # which Frame image it consumes: "ir" or "color"
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
+        image = self._checked(image)
+        out = self._denoise(image)
+        assert out.shape == image.shape[:2] and out.dtype == np.uint8
+        return out
+
+    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None) -> np.ndarray:
+        """Denoise `image` given what else the recording knows of the view: its aligned depth (H×W metres at the
+        image's size, 0 = none) and camera (datasets.camera.Camera). Only methods that fuse frames use them."""
+        return self(image)
+
+    def _checked(self, image: np.ndarray) -> np.ndarray:
         image = np.asarray(image)
         if image.dtype != np.uint8 or not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)):
             raise InputError(f"{self.name}: expected an H×W or H×W×3 uint8 image, got {image.dtype} {image.shape}")
         if min(image.shape[:2]) < 1:
             raise InputError(f"{self.name}: empty image {image.shape}")
-        out = self._denoise(image)
-        assert out.shape == image.shape[:2] and out.dtype == np.uint8
-        return out
+        return image
 
     def reset(self) -> None:
         """A new recording starts: forget earlier frames (only multi-frame models keep any)."""

@@ -36,13 +36,19 @@ def _disk(size: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
-def interpolate_dot_peaks(ir: np.ndarray, sigma: float = INTERPOLATION_SIGMA) -> np.ndarray:
-    """float32 reflectance estimate from the dots alone: each dot's peak value spread by a normalised Gaussian
-    convolution over the dot positions (Knutsson & Westin 1993), so dots light the dark between them."""
+def dot_peaks(ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H×W bool: the dots' peak pixels, H×W lightly smoothed IR whose values there are the dots' brightness)."""
     smooth = cv2.GaussianBlur(ir, (0, 0), 1.0)
     local_max = smooth == cv2.dilate(smooth, np.ones((5, 5), np.uint8))
     contrast = cv2.morphologyEx(ir, cv2.MORPH_TOPHAT, _disk(TOPHAT_KERNEL))
-    certainty = (local_max & (contrast > PEAK_MIN_CONTRAST)).astype(np.float32)
+    return local_max & (contrast > PEAK_MIN_CONTRAST), smooth
+
+
+def interpolate_dot_peaks(ir: np.ndarray, sigma: float = INTERPOLATION_SIGMA) -> np.ndarray:
+    """float32 reflectance estimate from the dots alone: each dot's peak value spread by a normalised Gaussian
+    convolution over the dot positions (Knutsson & Westin 1993), so dots light the dark between them."""
+    peaks, smooth = dot_peaks(ir)
+    certainty = peaks.astype(np.float32)
     values = cv2.GaussianBlur(smooth.astype(np.float32) * certainty, (0, 0), sigma)
     return values / np.maximum(cv2.GaussianBlur(certainty, (0, 0), sigma), 1e-3)
 

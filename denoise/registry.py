@@ -8,12 +8,14 @@ import torch
 from datasets.errors import InputError
 from denoise.base import Denoiser, Identity, TorchDenoiser
 from denoise.classical import Clahe, IRClassical, Retinex
+from denoise.fusion import DotFusion
 from denoise.onnx_runtime import inference_model
 from denoise.weights import LEARNED_METHODS, PAPER_CLEAR_IR, default_weights_path, load_weights
 from denoise.zero_dce import ZeroDCEGrey
 
-DENOISERS = ("clear-ir", PAPER_CLEAR_IR, "unet", "clahe", "retinex", "ir-classical", "zero-dce", "raw")
-_CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "raw": Identity}
+DENOISERS = ("clear-ir", PAPER_CLEAR_IR, "unet", "clahe", "retinex", "ir-classical", "ir-fusion", "zero-dce", "raw")
+_CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "ir-fusion": DotFusion,
+              "raw": Identity}
 
 
 def make_denoiser(name: str, weights: str | Path | None = None, device: str = "cpu",

@@ -37,6 +37,7 @@ FRONTENDS: dict[str, FrontendChoice] = {c.name: c for c in (
     FrontendChoice("clear-ir-paper", "clear-ir-paper", "ir", scale=0.5, flow_window=21),
     FrontendChoice("unet", "unet", "ir", scale=0.5, flow_window=21),
     FrontendChoice("ir-classical", "ir-classical", "ir", flow_window=21),
+    FrontendChoice("ir-fusion", "ir-fusion", "ir", scale=0.5, flow_window=21),
     FrontendChoice("rgb", "raw", "color"),
     FrontendChoice("clahe", "clahe", "color"),
     FrontendChoice("retinex", "retinex", "color"),

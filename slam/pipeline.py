@@ -197,7 +197,11 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
                 if depth is not None and scale != 1.0:
                     depth = cv2.resize(depth, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
                 t0 = time.perf_counter()
-                clean = denoiser(image) if truth is None else truth.clean(frame.index, (camera.height, camera.width))
+                if truth is not None:
+                    clean = truth.clean(frame.index, (camera.height, camera.width))
+                else:
+                    clean = denoiser.denoise_view(image, None if depth is None else depth * rec.rig.depth_scale,
+                                                  camera)
                 t1 = time.perf_counter()
                 features = extractor.extract(clean)
                 t2 = time.perf_counter()

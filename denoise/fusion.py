@@ -1,0 +1,114 @@
+"""`ir-fusion`: the projector's dot samples of the last frames, moved into the current frame by depth odometry and
+filled inside depth layers.
+
+Why: the dots ride with the camera while the scene moves under them, so one frame samples the scene at the same
+image positions every time and a one-frame reconstruction "peak-locks" (its keypoints jump between dot positions).
+Samples from several frames, each moved to where its surface point is now, sample the scene densely at positions
+that move with it. On the simulator's reserved SQ1 ELL, the clean target sampled at one frame's dots and filled is
+held still under monocular SLAM, and the samples of 5-10 frames moved by the true poses track (docs/denoiser-dark.md,
+`python -m bench.dot_sampling_ceiling`). Here the motion comes from the recording itself: point-to-plane ICP on the
+aligned depth (slam.depth_odometry), which the D455 computes from these very dots, so it holds in the dark.
+
+A frame without depth, or whose alignment fails, starts the history again from its own samples.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from datasets.camera import Camera
+from denoise.base import Denoiser, to_grey
+from denoise.classical import dot_peaks
+from denoise.exposure import CLIP_QUANTILE, exposure_gain
+from denoise.fill import depth_fill, gauss_fill
+
+FRAMES = 8  # the frame and the 7 before it
+FILL_SIGMA = 3.5  # px at 640×480 (half the dot spacing); scaled with the image width
+Z_TEST = 0.05  # a moved sample is kept where it lands within this share of the frame's own depth
+OUTPUT_MEAN = 0.45  # the filled image is scaled to this mean brightness
+EXPOSURE_MEAN = 0.35  # each frame's samples are brought to one exposure first (denoise.exposure)
+
+
+def splat(points: np.ndarray, values: np.ndarray, camera: Camera, depth: np.ndarray,
+          z_test: float = Z_TEST) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """N×3 points in the current camera with their values → (value sums, counts, depth sums), H×W float64 images of
+    the samples that land in the image on the surface the current depth (H×W metres, 0 = none) sees there."""
+    h, w = depth.shape
+    sums = [np.zeros(h * w) for _ in range(3)]
+    front = points[:, 2] > 1e-3
+    if not front.any():
+        return tuple(s.reshape(h, w) for s in sums)
+    points, values = points[front], values[front]
+    uv = camera.project(points)
+    c, r = np.rint(uv[:, 0]).astype(np.int64), np.rint(uv[:, 1]).astype(np.int64)
+    inside = (c >= 0) & (c < w) & (r >= 0) & (r < h)
+    c, r, z, v = c[inside], r[inside], points[inside, 2], values[inside]
+    own = depth[r, c]
+    ok = (own > 0) & (np.abs(own - z) <= z_test * own)
+    flat = r[ok] * w + c[ok]
+    out = [np.bincount(flat, weights=x, minlength=h * w) for x in (v[ok], np.ones(int(ok.sum())), z[ok])]
+    return tuple(o.reshape(h, w) for o in out)
+
+
+class DotFusion(Denoiser):
+    """`ir-fusion` (see the module docstring). Needs each frame's depth and camera: `denoise_view`."""
+
+    name = "ir-fusion"
+
+    def __init__(self, frames: int = FRAMES):
+        self.frames = frames
+        self.reset()
+
+    def reset(self) -> None:
+        self._history: list[tuple[np.ndarray, np.ndarray]] = []  # (N×3 points in the last frame's camera, values)
+        self._pyramid = None
+        self._motion = np.eye(4)  # T_prev_cur of the last step: the next alignment's first guess
+
+    def _samples(self, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(peak pixels H×W bool, H×W float32 brightness at one exposure)."""
+        gain = exposure_gain(grey, EXPOSURE_MEAN, CLIP_QUANTILE)
+        peaks, smooth = dot_peaks(grey)
+        return peaks, smooth.astype(np.float32) * np.float32(gain / 255.0)
+
+    @staticmethod
+    def _output(filled: np.ndarray) -> np.ndarray:
+        mean = max(float(filled.mean()), 1e-3)
+        return np.clip(np.round(filled * (OUTPUT_MEAN * 255.0 / mean)), 0, 255).astype(np.uint8)
+
+    def _denoise(self, image: np.ndarray) -> np.ndarray:
+        """Without depth: this frame's own samples, plainly filled (the history restarts)."""
+        self.reset()
+        peaks, brightness = self._samples(to_grey(image))
+        sigma = FILL_SIGMA * image.shape[1] / 640.0
+        return self._output(gauss_fill(brightness * peaks, peaks.astype(np.float32), sigma))
+
+    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None,
+                     camera: Camera | None = None) -> np.ndarray:
+        if depth_m is None or camera is None:
+            return self(image)
+        from slam.depth_odometry import align, depth_pyramid  # the SLAM room's ICP, imported where depth is given
+
+        grey = to_grey(self._checked(image))
+        peaks, brightness = self._samples(grey)
+        pyramid = depth_pyramid(depth_m, camera.K)
+        if self._pyramid is not None and self._history:
+            step = align(self._pyramid, pyramid, self._motion)
+            if step.ok:
+                T_cur_prev = np.linalg.inv(step.T_ref_cur)
+                self._history = [(p @ T_cur_prev[:3, :3].T + T_cur_prev[:3, 3], v) for p, v in self._history]
+                self._motion = step.T_ref_cur
+            else:
+                self._history, self._motion = [], np.eye(4)
+        self._pyramid = pyramid
+        rows, cols = np.nonzero(peaks & (depth_m > 0))
+        points = camera.backproject(np.stack([cols, rows], 1).astype(np.float64), depth_m[rows, cols])
+        values = brightness[rows, cols].astype(np.float64)
+        if len(values):  # a dot's irradiance falls as 1/d² (DESIGN.md's dot model): undo it about the median depth
+            z = depth_m[rows, cols]
+            values = values * (z / np.median(z)) ** 2
+        self._history = [(points, values), *self._history][:self.frames]
+        values = np.concatenate([v for _, v in self._history])
+        sums, counts, depths = splat(np.concatenate([p for p, _ in self._history]), values, camera, depth_m)
+        sigma = FILL_SIGMA * camera.width / 640.0
+        filled = depth_fill(sums.astype(np.float32), counts.astype(np.float32), depth_m.astype(np.float32),
+                            (depths / np.maximum(counts, 1.0)).astype(np.float32), sigma)
+        return self._output(filled)
