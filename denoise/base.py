@@ -46,6 +46,7 @@ class Denoiser(ABC):
 
     name: ClassVar[str]
     input_stream: ClassVar[str] = "ir"  # which Frame image it consumes: "ir" or "color"
+    uses_depth: ClassVar[bool] = False  # denoise_view reads the frame's depth (the recording must decode it)
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         image = self._checked(image)

@@ -14,8 +14,11 @@ bench.denoise_latency --rounds 20`, 1 thread, on a shared 2-core machine at load
 ratio 1.05 (1.045 per round); wall time ratio 1.06 per round. The budget is 1.1.
 
 With `prior` (the shipped model; denoise.prior for why) the network also sees the classical reconstruction of the
-frame as an input channel and predicts a residual on it: output = sigmoid(logit(prior) + head), the head's last
-convolution starting at zero. Without it (`clear-ir-paper`) it is the paper's one-frame, IR-only network above.
+frame as an input channel and predicts a residual on it: output = prior + head, the head's last convolution starting
+at zero, clamped to [0, 1] only outside training. A residual in logit space (sigmoid(logit(prior) + head)) trained
+into saturation: the dark frames' prior spans 0 to 1 (the dots' 1/d² falloff), a residual large enough to lift its
+dark parts pushed the whole frame to white, where the sigmoid passes no gradient (one epoch from the paper's
+weights answered every LL and ELL frame with 1.0). Without it (`clear-ir-paper`) it is the paper's one-frame, IR-only network above.
 """
 from __future__ import annotations
 
@@ -26,8 +29,6 @@ import torch
 from denoise.blocks import ContextStream, DetailStream, RefinementHead
 from denoise.prior import ClassicalPrior
 from denoise.unet import UNet, UNetConfig
-
-LOGIT_EPS = 1e-3  # the prior is clamped to [eps, 1 - eps] before its logit
 
 
 @dataclass(frozen=True)
@@ -61,5 +62,5 @@ class ClearIR(UNet):
         fused = f_unet.add_(detail) if not torch.is_grad_enabled() else f_unet + detail
         if prior is None:
             return self.head(fused)
-        p = prior.clamp(LOGIT_EPS, 1.0 - LOGIT_EPS)
-        return torch.sigmoid(torch.log(p) - torch.log1p(-p) + self.head(fused))
+        out = prior + self.head(fused)
+        return out if self.training else out.clamp(0.0, 1.0)

@@ -4,7 +4,8 @@ filled inside depth layers.
 Why: the dots ride with the camera while the scene moves under them, so one frame samples the scene at the same
 image positions every time and a one-frame reconstruction "peak-locks" (its keypoints jump between dot positions).
 Samples from several frames, each moved to where its surface point is now, sample the scene densely at positions
-that move with it. On the simulator's reserved SQ1 ELL, the clean target sampled at one frame's dots and filled is
+that move with it. Each sample's brightness is freed of the 1/d² falloff (by the aligned depth) and of its dot's
+own brightness (a running flat field of the projector). On the simulator's reserved SQ1 ELL, the clean target sampled at one frame's dots and filled is
 held still under monocular SLAM, and the samples of 5-10 frames moved by the true poses track (docs/denoiser-dark.md,
 `python -m bench.dot_sampling_ceiling`). Here the motion comes from the recording itself: point-to-plane ICP on the
 aligned depth (slam.depth_odometry), which the D455 computes from these very dots, so it holds in the dark.
@@ -13,6 +14,7 @@ A frame without depth, or whose alignment fails, starts the history again from i
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from datasets.camera import Camera
@@ -25,6 +27,8 @@ FRAMES = 8  # the frame and the 7 before it
 FILL_SIGMA = 3.5  # px at 640×480 (half the dot spacing); scaled with the image width
 Z_TEST = 0.05  # a moved sample is kept where it lands within this share of the frame's own depth
 OUTPUT_MEAN = 0.45  # the filled image is scaled to this mean brightness
+MIN_INLIER_SHARE = 0.7  # of the frame's depth points that must find their surface for an alignment to be kept
+FLAT_FIELD_PRIOR = 3.0  # frames' worth of the typical brightness a dot's running mean starts from
 EXPOSURE_MEAN = 0.35  # each frame's samples are brought to one exposure first (denoise.exposure)
 
 
@@ -53,6 +57,7 @@ class DotFusion(Denoiser):
     """`ir-fusion` (see the module docstring). Needs each frame's depth and camera: `denoise_view`."""
 
     name = "ir-fusion"
+    uses_depth = True
 
     def __init__(self, frames: int = FRAMES):
         self.frames = frames
@@ -62,12 +67,30 @@ class DotFusion(Denoiser):
         self._history: list[tuple[np.ndarray, np.ndarray]] = []  # (N×3 points in the last frame's camera, values)
         self._pyramid = None
         self._motion = np.eye(4)  # T_prev_cur of the last step: the next alignment's first guess
+        self._flat_sum = None  # per pixel: summed falloff-corrected dot brightness over the frames seen
+        self._flat_count = None
 
     def _samples(self, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(peak pixels H×W bool, H×W float32 brightness at one exposure)."""
         gain = exposure_gain(grey, EXPOSURE_MEAN, CLIP_QUANTILE)
         peaks, smooth = dot_peaks(grey)
         return peaks, smooth.astype(np.float32) * np.float32(gain / 255.0)
+
+    def _flattened(self, rows: np.ndarray, cols: np.ndarray, values: np.ndarray, shape) -> np.ndarray:
+        """Values over the running mean brightness of the dots at their pixels (a flat field of the projector): each
+        dot has a brightness of its own that rides with the camera while the scene under it changes, and on dark
+        frames that, not the scene, is most of a dot's brightness (docs/denoiser-dark.md, `bench.dark_input_budget`).
+        The mean starts from FLAT_FIELD_PRIOR frames' worth of the frame's typical value."""
+        if self._flat_sum is None or self._flat_sum.shape != shape:
+            self._flat_sum, self._flat_count = np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+        self._flat_sum[rows, cols] += values
+        self._flat_count[rows, cols] += 1.0
+        # the 3×3 neighbourhood: a dot's peak moves by a pixel as the depth it lands on changes (projector parallax)
+        total = cv2.boxFilter(self._flat_sum, -1, (3, 3), normalize=False)[rows, cols]
+        count = cv2.boxFilter(self._flat_count, -1, (3, 3), normalize=False)[rows, cols]
+        typical = float(np.median(values))
+        mean = (total + typical * FLAT_FIELD_PRIOR) / (count + FLAT_FIELD_PRIOR)
+        return values / np.maximum(mean, 1e-6) * typical
 
     @staticmethod
     def _output(filled: np.ndarray) -> np.ndarray:
@@ -92,7 +115,9 @@ class DotFusion(Denoiser):
         pyramid = depth_pyramid(depth_m, camera.K)
         if self._pyramid is not None and self._history:
             step = align(self._pyramid, pyramid, self._motion)
-            if step.ok:
+            # a direction the geometry leaves free keeps the motion model's guess: fine for samples a few frames old,
+            # so unlike the tracker the fusion asks only that most points found their surface
+            if step.inlier_share >= MIN_INLIER_SHARE:
                 T_cur_prev = np.linalg.inv(step.T_ref_cur)
                 self._history = [(p @ T_cur_prev[:3, :3].T + T_cur_prev[:3, 3], v) for p, v in self._history]
                 self._motion = step.T_ref_cur
@@ -105,6 +130,7 @@ class DotFusion(Denoiser):
         if len(values):  # a dot's irradiance falls as 1/d² (DESIGN.md's dot model): undo it about the median depth
             z = depth_m[rows, cols]
             values = values * (z / np.median(z)) ** 2
+            values = self._flattened(rows, cols, values, peaks.shape)
         self._history = [(points, values), *self._history][:self.frames]
         values = np.concatenate([v for _, v in self._history])
         sums, counts, depths = splat(np.concatenate([p for p, _ in self._history]), values, camera, depth_m)

@@ -180,7 +180,11 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         init_frame, n, interrupted = None, 0, False
         bar = tqdm(total=total, desc=f"slam {options.frontend}", unit="frame", disable=None, file=sys.stderr,
                    leave=leave_progress)
-        frames = rec.frames(depth=options.mode == "rgbd", color=choice.stream == "color", ir2=False)
+        wants_depth = options.mode == "rgbd" or denoiser.uses_depth  # a fusing denoiser reads depth in mono too
+        if denoiser.uses_depth and "depth" not in rec.streams:
+            print(f"{bag}: no depth stream: {denoiser.name} fuses no frames and fills each frame's own dots",
+                  file=sys.stderr)
+        frames = rec.frames(depth=wants_depth, color=choice.stream == "color", ir2=False)
         try:
             t_read = time.perf_counter()
             for frame in frames:

@@ -44,7 +44,7 @@ def test_an_untrained_clear_ir_with_the_prior_outputs_the_prior():
     ir, _ = dotted_example(64, 96, "dark", seed=1)
     x = as_tensor(ir)
     with torch.no_grad():
-        assert torch.allclose(model(x), model.prior(x).clamp(1e-3, 1 - 1e-3), atol=1e-5)
+        assert torch.allclose(model(x), model.prior(x), atol=1e-6)
 
 
 def test_with_prior_keeps_every_other_weight_of_the_paper_network():
