@@ -21,6 +21,7 @@ import hashlib
 import io
 import json
 import os
+import shlex
 import sys
 import time
 from dataclasses import dataclass, field
@@ -35,6 +36,7 @@ from tqdm import tqdm
 
 from datasets.atomic import atomic_path, atomic_write_text
 from datasets.errors import InputError
+from datasets.provenance import portable_command, portable_values
 from datasets.onoff_pairs import PAIR_INPUTS, PAIR_TARGETS, PairOptions
 from denoise.augment import AugmentConfig
 from denoise.exposure import CLIP_QUANTILE
@@ -382,12 +384,13 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
     if ctx.main:
         record = {
             "model": config.model, "weights": weights_path.name, "sha256": state["sha256"], "seed": config.seed,
-            "command": command if command is not None else " ".join(sys.argv), "world_size": ctx.world,
+            "command": portable_command(command if command is not None else shlex.join(sys.argv)),
+            "world_size": ctx.world,
             "init_weights_sha256": (hashlib.sha256(Path(config.init_weights).read_bytes()).hexdigest()
                                     if config.init_weights else None),
             "best_epoch": state["best_epoch"], "best_val_loss": state["best_val"], "epochs_run": state["epoch"],
             "train_sequences": [s.name for s in train_sequences], "val_sequences": [s.name for s in val_sequences],
-            "config": dataclasses.asdict(config), "torch": torch.__version__,
+            "config": portable_values(dataclasses.asdict(config)), "torch": torch.__version__,
         }
         atomic_write_text(out / f"{config.model}.json", json.dumps(record, indent=2) + "\n")
         result = TrainResult(weights_path, state["sha256"], state["best_epoch"], state["best_val"], state["epoch"])

@@ -114,6 +114,8 @@ def test_same_seed_same_weights_and_the_record_beside_them(tmp_path):
     record = json.loads((tmp_path / "a" / "clear-ir.json").read_text())
     assert record["sha256"] == a.sha256 and record["seed"] == 7 and record["command"] == "test"
     assert record["train_sequences"] == ["a", "b"] and record["val_sequences"] == ["c"]
+    assert '"/' not in json.dumps(record)  # provenance without the machine's absolute paths
+    assert Path(record["config"]["out_dir"]).resolve() == (tmp_path / "a").resolve()
     log = (tmp_path / "a" / "log.csv").read_text().splitlines()
     assert log[0] == "epoch,train_loss,val_loss,lr,best" and len(log) == 3
     curve = cv2.imread(str(tmp_path / "a" / "loss_curve.png"))
