@@ -122,10 +122,13 @@ class Recording:
     """An open recording: `.layout`, `.rig`, `.topics`, `.ground_truth`, `.frames()`. Close it (or use `with`)."""
 
     def __init__(self, path: str | Path, ir_topic: str | None = None, depth_topic: str | None = None,
-                 color_topic: str | None = None, sync_tolerance: float = DEFAULT_SYNC_TOLERANCE):
+                 color_topic: str | None = None, sync_tolerance: float = DEFAULT_SYNC_TOLERANCE,
+                 ir1_camera: Camera | None = None):
         from rosbags.highlevel import AnyReader
 
         self.path = Path(path)
+        self._ir1_camera = ir1_camera
+        self.ir1_calibration = "bag"  # where IR1's intrinsics came from: "bag", "given" or "given, replacing the bag's"
         self.sync_tolerance = float(sync_tolerance)
         if not self.sync_tolerance > 0:
             raise InputError(f"sync tolerance must be positive, got {sync_tolerance}")
@@ -239,8 +242,9 @@ class Recording:
         """Camera from a camera_info topic; returns it with the message's frame_id."""
         if topic is None or topic not in firsts:
             stream = self._streams()[role].image
+            hint = "; give IR1's with `slam run --calibration FILE`" if role == "ir" else ""
             raise InputError(f"{self.path}: no camera_info for {role} topic {stream} "
-                             f"(looked for {topic or 'a camera_info topic beside it'})")
+                             f"(looked for {topic or 'a camera_info topic beside it'}){hint}")
         msg = self._deserialize(firsts[topic][1], self.topics[topic].msgtype, topic)
         K = np.asarray(msg.K if hasattr(msg, "K") else msg.k, dtype=np.float64).reshape(3, 3)
         D = tuple(float(d) for d in (msg.D if hasattr(msg, "D") else msg.d))
@@ -254,9 +258,20 @@ class Recording:
                         float(K[1, 2]), model, D)
         return camera, msg.header.frame_id
 
+    def _ir1(self, firsts: dict[str, tuple[int, bytes]]) -> tuple[Camera, str]:
+        """IR1's camera and frame_id: the bag's camera_info, or the one given, which replaces the bag's."""
+        topic = self._streams()["ir"].camera_info
+        if self._ir1_camera is None:
+            return self._camera(topic, "ir", firsts)
+        if topic is None or topic not in firsts:
+            self.ir1_calibration = "given"
+            return self._ir1_camera, ""
+        self.ir1_calibration = "given, replacing the bag's"
+        return self._ir1_camera, self._deserialize(firsts[topic][1], self.topics[topic].msgtype, topic).header.frame_id
+
     def _read_rig(self, firsts: dict[str, tuple[int, bytes]]) -> Rig:
         streams = self._streams()
-        ir1, ir1_frame = self._camera(streams["ir"].camera_info, "ir", firsts)
+        ir1, ir1_frame = self._ir1(firsts)
         cameras: dict[str, tuple[Camera, str]] = {}
         for role in ("color", "ir2"):
             if role not in streams:
@@ -355,8 +370,9 @@ class Recording:
                 raise InputError(f"{self.path}: colour topic {stream.image} has 16-bit encoding {msg.encoding!r}")
         ir = self._first_images["ir"]
         if (ir.width, ir.height) != (self.rig.ir1.width, self.rig.ir1.height):
+            source = "camera_info" if self.ir1_calibration == "bag" else "given calibration"
             raise InputError(f"{self.path}: IR topic {self.layout.ir.image} is {ir.width}x{ir.height} but its "
-                             f"camera_info says {self.rig.ir1.width}x{self.rig.ir1.height}")
+                             f"{source} says {self.rig.ir1.width}x{self.rig.ir1.height}")
         depth = self._first_images.get("depth")
         if depth is not None and (depth.width, depth.height) != (ir.width, ir.height):
             self._drop_stream("depth", f"depth is {depth.width}x{depth.height}, IR1 is {ir.width}x{ir.height} "
@@ -556,16 +572,18 @@ class Recording:
 
 
 def open_recording(path: str | Path, ir_topic: str | None = None, depth_topic: str | None = None,
-                   color_topic: str | None = None, sync_tolerance: float = DEFAULT_SYNC_TOLERANCE) -> Recording:
+                   color_topic: str | None = None, sync_tolerance: float = DEFAULT_SYNC_TOLERANCE,
+                   ir1_camera: Camera | None = None) -> Recording:
     """Open a RealSense recording (ROS1 .bag, ROS2 folder). Topics default to the detected layout's.
 
     Returns a Recording with `.layout` (Layout: name and topics), `.rig` (Rig from camera_info and extrinsics),
     `.topics` (name -> TopicInfo), `.ground_truth` (Trajectory or None), `.frames()` (iterator of Frame),
     `.summary()` (one pass: rates, duration, emitter mode). Use it as a context manager to close the file.
+    `ir1_camera` is IR1's calibration when the bag has none, or to use instead of the bag's (`.ir1_calibration`).
     Raises InputError (one line, naming the file/topic) for anything a user can fix.
     """
     return Recording(path, ir_topic=ir_topic, depth_topic=depth_topic, color_topic=color_topic,
-                     sync_tolerance=sync_tolerance)
+                     sync_tolerance=sync_tolerance, ir1_camera=ir1_camera)
 
 
 class _Synchroniser:

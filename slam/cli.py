@@ -97,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"slam {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"slam {args.command}: interrupted; outputs written so far are kept", file=sys.stderr)
+        print(f"slam {args.command}: interrupted (files already complete are kept: each is written whole or not at all)",
+              file=sys.stderr)
         return 130
     except BrokenPipeError:  # `slam info BAG | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

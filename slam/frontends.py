@@ -18,11 +18,11 @@ from datasets.frame import Frame
 class FrontendChoice:
     """`scale`: the image scale the frontend runs at unless --resize says otherwise. The learned IR denoisers get
     IR1 at half size (320×240): area-averaging merges the projector's dots, the network then leaves less dot-shaped
-    residue for the detector, and it runs ~4× faster (measured in the README's `slam bench --quick` tables).
+    residue for the detector, and it runs ~4× faster (measured in docs/benchmarks.md, `slam bench --quick`).
     `flow_window`: the monocular optical flow's Lucas-Kanade window (SlamConfig.flow_window, px at the flow's
     scale). The denoisers' smooth output needs the wide one to follow its keypoints (CLEAR-IR on quick-bench SQ1
     ELL: 73 of 110 followed points correct with 21 px, 43 of 81 with 11); sharp frames (raw, colour, the clean
-    target) follow as well in 11 px, at 0.6-0.7 of the tracker's time (README, "Tracker speed")."""
+    target) follow as well in 11 px, at 0.6-0.7 of the tracker's time (docs/tracker-speed.md)."""
 
     name: str
     denoiser: str  # a denoise.registry name

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -24,6 +24,7 @@ from slam.frontends import FRONTENDS, camera_for, frame_image
 from slam.run_report import Accuracy, LoopRecord, RunReport
 
 FEATURES = ("orb", "superpoint", "xfeat")
+MODES = ("auto", "mono", "rgbd")
 ORACLE_FRONTEND = "clean-oracle"  # `slam bench` only: the simulator's clean target in place of the preprocessing
 VOCABULARY_DIR = Path(__file__).resolve().parent / "vocabularies"  # shipped place-recognition vocabularies
 
@@ -34,7 +35,7 @@ class RunOptions:
 
     frontend: str = "clear-ir"
     features: str = "orb"
-    mode: str = "mono"  # "mono" or "rgbd"
+    mode: str = "mono"  # "mono", "rgbd", or "auto" (resolve_mode)
     gt: Path | None = None  # ground-truth TUM file (None: ground truth in the bag, if any)
     rrd: Path | None = None  # rerun recording to write
     loop_closure: bool = True
@@ -49,6 +50,19 @@ class RunOptions:
     ir_topic: str | None = None
     depth_topic: str | None = None
     color_topic: str | None = None
+    calibration: Path | None = None  # IR1 camera_info YAML: used when the bag has none, else replaces the bag's
+
+
+def resolve_mode(requested: str, streams, frontend: str) -> tuple[str, str]:
+    """(mode, why): `auto` is RGB-D when the recording has depth (the reader keeps it only when aligned to IR1) and
+    the frontend tracks IR1, monocular otherwise; an explicit mode is kept."""
+    if requested != "auto":
+        return requested, f"--mode {requested}"
+    if FRONTENDS[frontend].stream != "ir":
+        return "mono", f"auto: --frontend {frontend} tracks the colour camera and the depth is aligned to IR1"
+    if "depth" in streams:
+        return "rgbd", "auto: the recording has depth aligned to IR1"
+    return "mono", "auto: the recording has no depth aligned to IR1"
 
 
 def image_scale(options: RunOptions) -> float:
@@ -64,6 +78,8 @@ def check_options(options: RunOptions) -> None:
         raise InputError(f"--resize {options.resize}: expected a scale in (0, 4]")
     if options.max_frames is not None and options.max_frames < 1:
         raise InputError(f"--max-frames must be >= 1, got {options.max_frames}")
+    if options.mode not in MODES:
+        raise InputError(f"--mode {options.mode}: choose from {', '.join(MODES)}")
     if options.mode == "rgbd" and FRONTENDS[options.frontend].stream != "ir":
         raise InputError(f"--mode rgbd: depth is aligned to IR1, so it needs an IR frontend, not {options.frontend}")
 
@@ -107,6 +123,21 @@ def loop_records(slam, gt: Trajectory | None, mode: str) -> list[LoopRecord]:
     return records
 
 
+def open_run_recording(bag: Path, options: RunOptions):
+    """The recording with the run's topics and calibration (--calibration read here: its errors name the file)."""
+    from datasets.calibration import read_camera_info_yaml
+
+    ir1 = read_camera_info_yaml(options.calibration) if options.calibration else None
+    return open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
+                          color_topic=options.color_topic, ir1_camera=ir1)
+
+
+def _depth_odometry_state(options: RunOptions) -> str:
+    if options.mode != "rgbd":
+        return "off (monocular)"
+    return "on" if options.depth_odometry else "off (--no-depth-odometry)"
+
+
 def _vocabulary(options: RunOptions):
     """The vocabulary for loop closure and relocalisation, or None with the reason it is off."""
     from slam.vocabulary import Vocabulary
@@ -139,8 +170,9 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
     from slam.system import TRACKER_STAGES, Slam
 
     torch.set_num_threads(options.threads)
-    with open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
-                        color_topic=options.color_topic) as rec:
+    with open_run_recording(bag, options) as rec:
+        mode, mode_choice = resolve_mode(options.mode, rec.streams, options.frontend)
+        options = replace(options, mode=mode)
         camera, T_ir1_cam = camera_for(choice, rec.rig, str(bag))
         truth = None
         if oracle_truth is not None:
@@ -226,6 +258,8 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         finally:
             bar.close()
         if n == 0:
+            if interrupted:
+                raise KeyboardInterrupt
             raise InputError(f"{bag}: no usable {choice.stream} frames")
         if not interrupted:
             slam.finish()
@@ -235,13 +269,13 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         stats = slam.stats
         report = RunReport(
             bag=str(bag), frontend=options.frontend if truth is None else ORACLE_FRONTEND, features=options.features,
-            mode=options.mode, image_scale=scale, frames=n,
+            mode=options.mode, mode_choice=mode_choice, image_scale=scale, frames=n,
             tracked=stats.n_tracked, keyframes=stats.n_keyframes, map_points=stats.n_map_points,
             initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
             reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
             interrupted=interrupted, latency_ms=stage_stats(latency), depth_posed=stats.n_depth_posed,
-            depth_odometry="on" if options.depth_odometry else "off (--no-depth-odometry)",
+            depth_odometry=_depth_odometry_state(options),
             accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None,
             loops=loop_records(slam, gt, options.mode))
         report.write(out)

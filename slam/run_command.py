@@ -1,20 +1,25 @@
-"""`slam run BAG --frontend clear-ir`: preprocess, extract, track, map and close loops over a RealSense recording.
+"""`slam run BAG`: preprocess, extract, track, map and close loops over a RealSense recording.
 
-Into --out: trajectory.tum (every tracked frame), keyframes.tum, report.json / report.md (frames, keyframes, tracked
-share, initialisation frame or DNI, loops, latency per stage) and, with ground truth (--gt, or in the bag), ATE and
-RPE. --rrd FILE records the run for the rerun viewer. Ctrl-C stops reading and writes everything computed so far.
-The work itself is slam.pipeline.run_recording, shared with `slam bench`.
+Into the run's folder (--out, default runs/PARENT-STEM_FRONTEND_MODE): trajectory.tum, keyframes.tum, report.json /
+report.md (the verdict, mode, tracking, loops, latency and, with ground truth, ATE and RPE), run.json (which run
+the folder holds) and, with --rrd, recording.rrd. Arguments and input files are checked before the heavy imports,
+so a mistake is reported at once. Ctrl-C stops reading and writes everything computed so far. The work itself is
+slam.pipeline.run_recording, shared with `slam bench`.
 """
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict, replace
 from pathlib import Path
 
+from datasets.errors import InputError
 from datasets.info_command import add_topic_flags
 from slam.frontends import FRONTENDS, frontend_scales
-from slam.pipeline import FEATURES, VOCABULARY_DIR, RunOptions, run_recording
+from slam.pipeline import (FEATURES, MODES, RunOptions, check_options, open_run_recording, resolve_mode,
+                           run_recording)
+from slam.run_folder import OUTPUT_FILES, RECORDING_FILE, RunIdentity, claim, default_folder
 
-__all__ = ["FEATURES", "VOCABULARY_DIR", "configure", "options_from", "run"]  # FEATURES, VOCABULARY_DIR: re-exported
+_RRD_IN_FOLDER = "\0in the run folder"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
@@ -22,10 +27,16 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frontend", default="clear-ir", choices=list(FRONTENDS),
                    help="preprocessing; IR frontends track IR1, rgb/clahe/retinex/zero-dce the colour stream in grey")
     p.add_argument("--features", default="orb", choices=FEATURES, help="keypoint extractor")
-    p.add_argument("--mode", default="mono", choices=["mono", "rgbd"], help="rgbd uses the depth aligned to IR1")
+    p.add_argument("--mode", default="auto", choices=MODES,
+                   help="rgbd uses the depth aligned to IR1; auto: rgbd when the recording has it, mono otherwise")
     p.add_argument("--gt", type=Path, default=None, help="ground-truth TUM file (default: ground truth in the bag)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default: runs/BAGNAME_FRONTEND)")
-    p.add_argument("--rrd", type=Path, default=None, help="write a rerun recording here")
+    p.add_argument("--calibration", type=Path, default=None, metavar="FILE",
+                   help="IR1 camera_info YAML: used when the bag has none, and instead of the bag's when it has one")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: runs/PARENT-STEM_FRONTEND_MODE, from the bag's folder and name)")
+    p.add_argument("--force", action="store_true", help="write into --out even if it holds another run's outputs")
+    p.add_argument("--rrd", nargs="?", const=_RRD_IN_FOLDER, default=None, metavar="FILE",
+                   help=f"write a rerun recording (default with no FILE: {RECORDING_FILE} in the output folder)")
     p.add_argument("--no-loop", action="store_true", help="disable loop closure")
     p.add_argument("--no-depth-odometry", action="store_true",
                    help="rgbd: pose every frame from the features alone, not by ICP on the depth first")
@@ -42,19 +53,60 @@ def configure(p: argparse.ArgumentParser) -> None:
 
 
 def options_from(args: argparse.Namespace) -> RunOptions:
-    return RunOptions(frontend=args.frontend, features=args.features, mode=args.mode, gt=args.gt, rrd=args.rrd,
+    rrd = None if args.rrd in (None, _RRD_IN_FOLDER) else Path(args.rrd)
+    return RunOptions(frontend=args.frontend, features=args.features, mode=args.mode, gt=args.gt, rrd=rrd,
                       loop_closure=not args.no_loop,
                       depth_odometry=not args.no_depth_odometry, max_frames=args.max_frames, resize=args.resize,
                       weights=args.weights, feature_weights=args.feature_weights, vocabulary=args.vocabulary,
                       top_k=args.top_k, threads=args.threads, ir_topic=args.ir_topic, depth_topic=args.depth_topic,
-                      color_topic=args.color_topic)
+                      color_topic=args.color_topic, calibration=args.calibration)
+
+
+def check_files(args: argparse.Namespace) -> None:
+    """Every file the flags name exists, and --rrd names a .rrd: reported before anything slow is imported."""
+    if not args.bag.exists():
+        raise InputError(f"{args.bag}: no such file or directory")
+    for flag in ("gt", "calibration", "weights", "feature_weights", "vocabulary"):
+        path = getattr(args, flag)
+        if path is not None and not path.is_file():
+            raise InputError(f"--{flag.replace('_', '-')} {path}: no such file")
+    if args.rrd not in (None, _RRD_IN_FOLDER) and not str(args.rrd).endswith(".rrd"):
+        raise InputError(f"--rrd {args.rrd}: expected a file name ending in .rrd")
+
+
+def identity(bag: Path, options: RunOptions) -> RunIdentity:
+    """The run's bag and the settings that change its outputs (not where they go, nor the thread count)."""
+    settings = {k: str(Path(v).resolve()) if isinstance(v, Path) else str(v)
+                for k, v in asdict(options).items() if k not in ("rrd", "threads") and v is not None}
+    return RunIdentity(str(bag.resolve()), settings)
+
+
+def _kept(out: Path) -> str:
+    kept = [name for name in OUTPUT_FILES if (out / name).exists()]
+    return f"kept in {out}/: {', '.join(kept)}" if kept else "nothing written"
 
 
 def run(args: argparse.Namespace) -> int:
+    check_files(args)
     options = options_from(args)
-    out: Path = args.out or Path("runs") / f"{args.bag.stem}_{args.frontend}"
-    report = run_recording(args.bag, out, options)
+    check_options(options)
+    with open_run_recording(args.bag, options) as rec:
+        mode, why = resolve_mode(options.mode, rec.streams, options.frontend)
+        calibration = rec.ir1_calibration
+    print(f"slam run: mode {mode} ({why})")
+    if calibration == "given, replacing the bag's":
+        print(f"slam run: note: IR1 intrinsics from {args.calibration}, not the bag's camera_info")
+    out: Path = args.out or default_folder(args.bag, args.frontend, mode)
+    claim(out, identity(args.bag, replace(options, mode=mode)), force=args.force)
+    if args.rrd == _RRD_IN_FOLDER:
+        options = replace(options, rrd=out / RECORDING_FILE)
+    try:
+        report = run_recording(args.bag, out, options)  # resolves --mode auto as above, and records why
+    except KeyboardInterrupt:
+        print(f"slam run: interrupted; {_kept(out)}")
+        return 130
     print(report.headline())
-    print(f"outputs in {out}/ (trajectory.tum, keyframes.tum, report.md, report.json)"
-          + (f"; rerun recording {args.rrd}" if args.rrd else ""))
+    print(("interrupted: the frames before Ctrl-C are " if report.interrupted else "outputs ")
+          + f"in {out}/ (trajectory.tum, keyframes.tum, report.md, report.json)"
+          + (f"; rerun recording {options.rrd}" if options.rrd else ""))
     return 130 if report.interrupted else 0

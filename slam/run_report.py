@@ -72,7 +72,8 @@ class RunReport:
     reinitialisations: int = 0  # mapping restarted after a loss that relocalisation could not mend
     init_failure: str = ""  # DNI: why the last initialisation attempt failed (too few keypoints, matches, parallax)
     image_scale: float = 1.0  # images resized by this before preprocessing (--resize or the frontend's default)
-    depth_odometry: str = "off"  # rgbd: "on", or "off (--no-depth-odometry)"
+    mode_choice: str = ""  # why this mode: "--mode rgbd", or what `--mode auto` found in the recording
+    depth_odometry: str = "off"  # "on", "off (--no-depth-odometry)" or "off (monocular)"
     depth_posed: int = 0  # tracked frames whose pose came from depth odometry
     latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
     accuracy: Accuracy | None = None
@@ -86,12 +87,27 @@ class RunReport:
     def tracked_share(self) -> float:
         return self.tracked / self.frames if self.frames else 0.0
 
+    @property
+    def held_still(self) -> bool | None:
+        """The estimate explains little of the motion (Accuracy.held_still); None without ground truth to tell."""
+        return None if self.accuracy is None else self.accuracy.held_still
+
+    def verdict(self) -> str:
+        """The run in a few words: DNI, held still, tracked, or tracked with no ground truth to judge by."""
+        if self.dni:
+            return "DNI (did not initialise)"
+        if self.held_still:
+            return "held still: the estimate explains little of the true motion; its RMSE is not a result"
+        return "tracked" if self.accuracy is not None else "tracked (no ground truth to judge it by)"
+
     def headline(self) -> str:
         """One line for the terminal."""
+        cut = f" (interrupted after {self.frames} frames)" if self.interrupted else ""
         if self.dni:
             why = f"; last attempt: {self.init_failure}" if self.init_failure else ""
-            return f"{self.frontend}: DNI (did not initialise in {self.frames} frames{why})"
-        text = f"{self.frontend}: initialised at frame {self.initialised_at_frame}, tracked {self.tracked_share:.0%}"
+            return f"{self.frontend}, {self.mode}{cut}: DNI (did not initialise in {self.frames} frames{why})"
+        text = (f"{self.frontend}, {self.mode}{cut}: initialised at frame {self.initialised_at_frame}, "
+                f"tracked {self.tracked_share:.0%}")
         if self.accuracy is not None:
             a = self.accuracy
             text += f", ATE RMSE {a.ate_rmse:.3f} m ({a.alignment}, {a.ate_rmse / a.path_length:.1%} of path)"
@@ -110,7 +126,8 @@ class RunReport:
                 d[key] = value
             if key == "relocalisations":
                 d["reinitialisations"] = self.reinitialisations
-        d["dni"], d["tracked_share"] = self.dni, self.tracked_share
+        d["dni"], d["held_still"], d["tracked_share"] = self.dni, self.held_still, self.tracked_share
+        d["verdict"] = self.verdict()
         return json.dumps(d, indent=2) + "\n"
 
     def _initialisation(self) -> str:
@@ -124,6 +141,9 @@ class RunReport:
                  f"images x{self.image_scale:g}"
                  + (" (interrupted: partial run)" if self.interrupted else ""), "",
                  "| | |", "| --- | --- |",
+                 f"| verdict | {self.verdict()} |",
+                 f"| mode | {self.mode}" + (f" ({self.mode_choice})" if self.mode_choice else "") + " |",
+                 f"| interrupted | {'yes: Ctrl-C stopped it; the figures cover the frames before' if self.interrupted else 'no'} |",
                  f"| frames | {self.frames} |",
                  f"| initialisation | {self._initialisation()} |",
                  f"| tracked | {self.tracked} ({self.tracked_share:.1%}) |",

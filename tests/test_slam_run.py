@@ -22,7 +22,7 @@ def test_run_writes_trajectory_and_report(tmp_path, capsys):
     assert isinstance(report["reinitialisations"], int) and report["reinitialisations"] >= 0
     assert (out / "trajectory.tum").is_file() and (out / "keyframes.tum").is_file() and (out / "report.md").is_file()
     assert (tmp_path / "r.rrd").stat().st_size > 0
-    headline = capsys.readouterr().out.splitlines()[0]
+    headline = capsys.readouterr().out.splitlines()[1]  # after the line that names the mode
     if report["dni"]:
         assert "DNI" in headline and "RMSE" not in headline and report["accuracy"] is None
     else:
@@ -34,10 +34,10 @@ def test_run_writes_trajectory_and_report(tmp_path, capsys):
 def test_never_initialising_says_dni_and_prints_no_number(tmp_path, capsys):
     # two frames cannot initialise a monocular map: the report must say DNI, not an RMSE
     out = tmp_path / "dni"
-    assert run(SAMPLE, "--frontend", "raw-ir", "--max-frames", "1", "--out", out) == 0
+    assert run(SAMPLE, "--frontend", "raw-ir", "--mode", "mono", "--max-frames", "1", "--out", out) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["dni"] and report["accuracy"] is None
-    line = capsys.readouterr().out.splitlines()[0]
+    line = capsys.readouterr().out.splitlines()[1]
     assert "DNI" in line and "RMSE" not in line
     # and says why, in the terminal and the report
     assert "needs a second view" in line and "needs a second view" in report["init_failure"]
