@@ -4,8 +4,8 @@ Between consecutive frames t, t+1 of a recording with depth and ground-truth pos
 depth is carried into frame t+1 (backprojected, moved by T_cam(t+1)_world · T_world_cam(t), projected) where frame
 t+1's depth shows it unoccluded. The term is the masked L1 of e_t − warp(e_t+1), e = output − target: zero for a
 perfect denoiser and for any error that moves with the scene, largest for an error fixed in the image, like the
-projector-pattern residue that holds the dark output's keypoints back as the camera moves (README, "What limits
-CLEAR-IR in the dark"). The poses are training data only; nothing at inference needs them.
+projector-pattern residue that holds the dark output's keypoints back as the camera moves (docs/dark-frames.md).
+The poses are training data only; nothing at inference needs them.
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The fine-tuned candidates (README, "What limits CLEAR-IR in the dark"): the shipped clear-ir weights fine-tuned on
+# The fine-tuned candidates (docs/dark-frames.md): the shipped clear-ir weights fine-tuned on
 # half-size frames (as `slam run` feeds them), on the data of recipes/denoise_data.sh, lr 3e-4 on a 3-epoch cosine,
 # with the candidate's own flags:
 #   recipes/denoise_finetune.sh DATA RUNS temporal-1 --temporal-weight 1   the temporal term
