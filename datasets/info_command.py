@@ -8,7 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from datasets.bag_reader import Recording, RecordingSummary, open_recording
+from datasets.bag_reader import Recording, open_recording
+from datasets.bag_summary import RecordingSummary
 
 
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import slam.cli
-from datasets.bag_reader import MAX_BAD_RUN, open_recording
+from datasets.bag_reader import open_recording
+from datasets.bag_sync import MAX_BAD_RUN
 from datasets.bag_writer import BagWriter
 from datasets.errors import InputError
 from datasets.layouts import LIBREALSENSE
