@@ -14,12 +14,12 @@ In RGB-D mode a frame is first posed by depth odometry (ICP against the frame be
 the projector keeps working in the dark; the features then only find their map points, and the pose stands if they
 keep enough of the last frame's inliers. Otherwise the feature tracker runs as in monocular mode and ICP is retried
 from its pose; the ICP pose is kept where the features agree with it.
+
+Making a map (slam/initialisation.py) and keyframes (slam/keyframing.py) are mixins of Slam, sharing its state.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
-
 import cv2
 import numpy as np
 
@@ -31,8 +31,10 @@ from slam.bundle_adjustment import BundleOptions, bundle_adjust
 from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
 from slam.depth_odometry import DepthPyramid, align, depth_pyramid
-from slam.geometry import backproject, invert, rotation_angle, transform
-from slam.local_mapping import LocalMapper, triangulate_checked
+from slam.geometry import invert, rotation_angle
+from slam.initialisation import Initialisation, InitReference, LossAnchor
+from slam.keyframing import FrameRecord, Keyframing
+from slam.local_mapping import LocalMapper
 from slam.loop_closing import LoopCloser
 from slam.map import Keyframe, Map
 from slam.matcher import Matcher, NearestNeighbourMatcher
@@ -41,7 +43,6 @@ from slam.place_recognition import KeyframeDatabase
 from slam.point_to_plane import load_compiled
 from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
 from slam.tracking import FrameEstimate, Tracker, image_fixed_keypoints
-from slam.two_view import TwoViewOptions, TwoViewReconstruction, reconstruct
 from slam.vocabulary import Vocabulary
 
 MODES = ("mono", "rgbd")
@@ -49,40 +50,7 @@ TRACKER_STAGES = ("depth_pyramid", "depth_odometry", "image_fixed", "optical_flo
                   "refine", "search_local_map", "keyframe_decision")
 
 
-@dataclass
-class _FrameRecord:
-    """A tracked frame's pose relative to its reference keyframe (translation in that keyframe's scale then)."""
-
-    t: float
-    ref_kf: int
-    T_ref_cam: np.ndarray
-    ref_scale: float
-
-
-@dataclass
-class _InitReference:
-    index: int
-    t: float
-    features: Features
-
-
-@dataclass
-class _LossAnchor:
-    """The last tracked pose and velocity when tracking was lost: the constant-velocity model places a map restarted
-    after the loss in the old map's frame (and, in monocular mode, its scale) until a loop closure ties them."""
-
-    index: int
-    T_world_cam: np.ndarray
-    velocity: np.ndarray | None
-    median_depth: float  # of the reference keyframe's points, in map units
-
-    def predict(self, index: int) -> np.ndarray:
-        if self.velocity is None:
-            return self.T_world_cam.copy()
-        return self.T_world_cam @ np.linalg.matrix_power(self.velocity, index - self.index)
-
-
-class Slam:
+class Slam(Initialisation, Keyframing):
     """Visual SLAM over per-frame Features; `mode` 'mono' (up to scale) or 'rgbd' (depth aligned to IR1, metric)."""
 
     def __init__(self, camera: Camera, mode: str = "mono", config: SlamConfig = SlamConfig(),
@@ -99,8 +67,8 @@ class Slam:
         self.map: Map | None = None
         self.init_failure = "no frames yet"
         self._frame_index = 0
-        self._records: list[_FrameRecord] = []
-        self._init_ref: _InitReference | None = None
+        self._records: list[FrameRecord] = []
+        self._init_ref: InitReference | None = None
         self._last_T: np.ndarray | None = None
         self._velocity: np.ndarray | None = None
         self._last_inliers = 0  # pose inliers of the last tracked frame (0: none since (re)initialisation or loss)
@@ -119,7 +87,7 @@ class Slam:
         self._candidates: Candidates | None = None  # keyframe keypoints without a point, followed to triangulate
         self._followed_at = -1  # the frame optical flow last moved the candidates to
         self._descriptor_share = 0.0  # running share of the flow-posed frames' points the descriptors also matched
-        self._anchor: _LossAnchor | None = None
+        self._anchor: LossAnchor | None = None
         self._depth_pyramid: DepthPyramid | None = None  # of the frame before (RGB-D)
         self._pyramid: DepthPyramid | None = None  # of this frame
         self._initialised_at: float | None = None
@@ -262,131 +230,6 @@ class Slam:
                 self._loops = LoopCloser(self.map, self.K, self.config, self.matcher, self._database,
                                          similarity_mode=self.mode == "mono")
 
-    # ---- initialisation --------------------------------------------------------------------------------------
-    def _not_initialised(self, t: float, n_matches: int, lat: dict[str, float]) -> TrackingResult:
-        return TrackingResult(t, None, TrackingState.NOT_INITIALISED, n_matches, 0, False, latency_ms=lat)
-
-    def _initialise(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None) -> TrackingResult:
-        t0 = time.perf_counter()
-        if self.mode == "rgbd":
-            result = self._initialise_rgbd(index, t, features, kp_depth)
-        else:
-            result = self._initialise_mono(index, t, features)
-        result.latency_ms["init"] = (time.perf_counter() - t0) * 1e3
-        if result.state is TrackingState.OK:
-            self._initialised_at = t
-        return result
-
-    def _initialise_rgbd(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
-                         T_world_cam: np.ndarray | None = None) -> TrackingResult:
-        """A keyframe with a point at every keypoint that has depth, at the origin (or where a loss anchor says)."""
-        c = self.config
-        valid = np.flatnonzero(kp_depth > 0) if kp_depth is not None else np.zeros(0, np.int64)
-        if len(valid) < c.init_min_depth_points:
-            self.init_failure = f"{len(valid)} keypoints with valid depth, need {c.init_min_depth_points}"
-            return self._not_initialised(t, 0, {})
-        pose = np.eye(4) if T_world_cam is None else T_world_cam
-        kf = self.map.add_keyframe(index, t, pose, features, kp_depth)
-        X = backproject(self.K, features.keypoints[valid].astype(np.float64), kp_depth[valid])
-        self.map.add_points(kf, valid, transform(pose, X))
-        self._start_tracking(kf, index)
-        self._add_to_database(kf)
-        self.init_failure = ""
-        return TrackingResult(t, kf.T_world_cam.copy(), TrackingState.OK, len(valid), len(valid), True,
-                              initialised=True)
-
-    def _initialise_mono(self, index: int, t: float, features: Features,
-                         anchor: _LossAnchor | None = None) -> TrackingResult:
-        """Two-view initialisation against a reference frame kept until too few matches are left or agree on a
-        motion (on dark denoised frames the wide search keeps finding chance matches long after the overlap is gone:
-        a stale reference kept CLEAR-IR SQ2 ELL from initialising in 179 frames). The first map has view 0 at the
-        origin and median depth `init_median_depth`; a map restarted after a loss is placed by the loss anchor's
-        motion model, with the median depth the old map had there."""
-        c = self.config
-        if len(features) < c.init_min_features:
-            self._init_ref = None
-            self.init_failure = f"{len(features)} keypoints, need {c.init_min_features}"
-            return self._not_initialised(t, 0, {})
-        ref = self._init_ref
-        if ref is None:
-            self._init_ref = _InitReference(index, t, features)
-            self.init_failure = "only a reference frame so far: a monocular map needs a second view"
-            return self._not_initialised(t, 0, {})
-        pairs = self.matcher.match_guided(features.descriptors, features.keypoints, ref.features.descriptors,
-                                          ref.features.keypoints.astype(np.float64), c.init_search_radius)
-        if len(pairs) < c.init_min_matches:  # too little overlap left: start over from this frame
-            self._init_ref = _InitReference(index, t, features)
-            self.init_failure = f"{len(pairs)} matches with the reference frame, need {c.init_min_matches}"
-            return self._not_initialised(t, len(pairs), {})
-        # pairs that kept their pixel carry no parallax, and the projector's pattern gives many: they only vote for
-        # "no motion" (slam/tracking.py)
-        moved = np.linalg.norm(features.keypoints[pairs[:, 0]] - ref.features.keypoints[pairs[:, 1]], axis=1)
-        pairs = pairs[moved >= c.fixed_pattern_px]
-        if len(pairs) < c.init_min_matches:
-            self.init_failure = f"{len(pairs)} matches moved in the image since the reference, need {c.init_min_matches}"
-            return self._not_initialised(t, len(pairs), {})
-        x_ref = ref.features.keypoints[pairs[:, 1]]
-        x_cur = features.keypoints[pairs[:, 0]]
-        recon, refusal = reconstruct(self.K, x_ref, x_cur, TwoViewOptions(
-            c.pixel_sigma, c.init_homography_ratio, c.init_min_parallax_deg, c.init_min_points))
-        if recon is None:
-            self.init_failure = refusal.reason
-            if refusal.too_few_inliers:  # the matches within the search radius are mostly chance ones by now
-                self._init_ref = _InitReference(index, t, features)
-            return self._not_initialised(t, len(pairs), {})
-        structure = self._two_view_structure(ref, index, t, features, pairs[recon.match_index], recon)
-        if structure is None:
-            self._init_ref = _InitReference(index, t, features)
-            return self._not_initialised(t, len(pairs), {})
-        T_0_1, X_0, kp_cur, kp_ref = structure
-        if anchor is None:
-            T_world_0, median_depth = np.eye(4), c.init_median_depth
-        else:  # the scene's depth is the best scale link left: the new view rarely shares points with the old map
-            T_world_0, median_depth = anchor.predict(ref.index), anchor.median_depth
-        scale = median_depth / float(np.median(X_0[:, 2]))
-        T_0_1[:3, 3] *= scale
-        kf0 = self.map.add_keyframe(ref.index, ref.t, T_world_0, ref.features)
-        kf1 = self.map.add_keyframe(index, t, T_world_0 @ T_0_1, features)
-        ids = self.map.add_points(kf1, kp_cur, transform(T_world_0, X_0 * scale))
-        self.map.add_observations(kf0, kp_ref, ids)
-        # the two-view inliers are few on dark frames (~40): the pair's other keypoints are matched along their
-        # epipolar lines too, as ORB-SLAM's local mapping does with the first two keyframes, or the next frame finds
-        # too few of them to track
-        self._mapper.triangulate_with(kf1, kf0)
-        self._records.append(_FrameRecord(kf0.t, kf0.id, np.eye(4), 1.0))
-        self._add_to_database(kf0)
-        self._start_tracking(kf1, index)
-        self._add_to_database(kf1)
-        self._init_ref = None
-        self.init_failure = ""
-        return TrackingResult(t, kf1.T_world_cam.copy(), TrackingState.OK, len(pairs), len(ids), True,
-                              initialised=True)
-
-    def _two_view_structure(self, ref: _InitReference, index: int, t: float, features: Features,
-                            pairs: np.ndarray, recon: TwoViewReconstruction,
-                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """Bundle-adjust a two-view reconstruction in view 0's frame, in a scratch map so a refusal leaves the real
-        map untouched: (T_0_1, points, current keypoints, reference keypoints) of the surviving points, or None."""
-        c = self.config
-        scratch = Map(features.dim, features.binary)
-        kf0 = scratch.add_keyframe(ref.index, ref.t, np.eye(4), ref.features)
-        kf1 = scratch.add_keyframe(index, t, recon.T_0_1, features)
-        ids = scratch.add_points(kf1, pairs[:, 0], recon.points)
-        scratch.add_observations(kf0, pairs[:, 1], ids)
-        result = bundle_adjust(scratch, self.K, np.array([1]), np.array([0]), scratch.observation_rows(ids),
-                               BundleOptions(c.pixel_sigma, 2 * c.ba_iterations))
-        LocalMapper(scratch, self.K, c, self.matcher, rgbd=False).remove_outliers(result.outlier_rows)
-        alive = scratch.alive_points()
-        if len(alive) < c.init_min_points:
-            self.init_failure = f"{len(alive)} points survive bundle adjustment, need {c.init_min_points}"
-            return None
-        keypoint_of = np.full((2, len(scratch.points)), -1, np.int64)
-        for kf in (kf0, kf1):
-            seen = np.flatnonzero(kf.point_ids >= 0)
-            keypoint_of[kf.id, kf.point_ids[seen]] = seen
-        return (kf1.T_world_cam.copy(), scratch.points.position[alive].copy(), keypoint_of[1, alive],
-                keypoint_of[0, alive])
-
     def _start_tracking(self, kf: Keyframe, index: int) -> None:
         self.state = TrackingState.OK
         self._last_T = kf.T_world_cam.copy()
@@ -394,57 +237,10 @@ class Slam:
         self._velocity = None
         self._ref_kf = kf
         self._last_kf_index = index
-        self._records.append(_FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
+        self._records.append(FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
         self._tracks = self._keyframe_tracks(kf)
         self._candidates = self._new_candidates(kf, None) if self._image is not None else None
         self._followed_at = index
-
-    def _keyframe_tracks(self, kf: Keyframe) -> PointTracks:
-        """Every map point a keyframe observes (the ones it made and those optical flow followed into it)."""
-        seen = np.flatnonzero(kf.point_ids >= 0)
-        return PointTracks(kf.features.keypoints[seen].astype(np.float64), kf.point_ids[seen])
-
-    def _new_candidates(self, kf: Keyframe, kept: Candidates | None,
-                        image_fixed: np.ndarray | None = None) -> Candidates:
-        """The candidates still followed, and the keyframe's strongest keypoints with no map point that are not
-        image-fixed and not already followed (within the fixed-pattern radius of one)."""
-        c = self.config
-        free = kf.point_ids < 0
-        if image_fixed is not None:
-            free[: len(image_fixed)] &= ~image_fixed
-        start = np.flatnonzero(free)
-        uv = kf.features.keypoints[start].astype(np.float64)
-        if kept is not None and len(kept) and len(start):
-            d2 = np.min(np.sum((uv[:, None, :] - kept.uv[None, :, :]) ** 2, axis=2), axis=1)
-            start, uv = start[d2 > c.fixed_pattern_px**2], uv[d2 > c.fixed_pattern_px**2]
-        room = max(c.flow_candidates - (len(kept) if kept is not None else 0), 0)
-        start, uv = start[:room], uv[:room]
-        fresh = Candidates(uv, np.full(len(start), kf.id, np.int64), start)
-        if kept is None:
-            return fresh
-        return Candidates(np.concatenate([kept.uv, fresh.uv]), np.concatenate([kept.kf_id, fresh.kf_id]),
-                          np.concatenate([kept.keypoint, fresh.keypoint]))
-
-    def _triangulate_candidates(self, T_world_cam: np.ndarray, triangulate: bool,
-                                ) -> tuple[Candidates, np.ndarray, Candidates]:
-        """Candidates this pose sees under enough parallax from their keyframe (with their world points; none unless
-        `triangulate`), and the rest still young enough to follow. A candidate whose keypoint got a map point
-        meanwhile is dropped."""
-        c, cand = self.config, self._candidates
-        if cand is None or not len(cand):
-            return Candidates.empty(), np.zeros((0, 3)), Candidates.empty()
-        X, good = np.zeros((len(cand), 3)), np.zeros(len(cand), bool)
-        free = np.zeros(len(cand), bool)
-        for kf_id in np.unique(cand.kf_id):
-            rows = np.flatnonzero(cand.kf_id == kf_id)
-            kf = self.map.keyframes[kf_id]
-            free[rows] = kf.point_ids[cand.keypoint[rows]] < 0
-            X[rows], good[rows] = triangulate_checked(
-                self.K, kf.T_world_cam, T_world_cam, kf.features.keypoints[cand.keypoint[rows]].astype(np.float64),
-                cand.uv[rows], c.pixel_sigma, c.flow_min_parallax_deg)
-        made = good & free & triangulate
-        young = free & ~made & (cand.kf_id > len(self.map.keyframes) - c.flow_candidate_keyframes)
-        return cand.subset(np.flatnonzero(made)), X[made], cand.subset(np.flatnonzero(young))
 
     # ---- tracking --------------------------------------------------------------------------------------------
     def _lost(self, index: int, t: float, features: Features, est: FrameEstimate | None,
@@ -452,9 +248,9 @@ class Slam:
         if self.state is TrackingState.OK:  # just lost: remember where the motion model was, for a restart
             ref_pts = self.map.keyframe_points(self._ref_kf)
             depths = (self.map.points.position[ref_pts] - self._ref_kf.centre) @ self._ref_kf.T_world_cam[:3, 2]
-            self._anchor = _LossAnchor(self._last_index, self._last_T.copy(), self._velocity,
+            self._anchor = LossAnchor(self._last_index, self._last_T.copy(), self._velocity,
                                        float(np.median(depths)) if len(depths) else self.config.init_median_depth)
-            self._init_ref = _InitReference(index, t, features) if self.mode == "mono" else None
+            self._init_ref = InitReference(index, t, features) if self.mode == "mono" else None
         self.state = TrackingState.LOST
         self._velocity = None
         self._tracks = self._candidates = None
@@ -609,91 +405,7 @@ class Slam:
             self._tracks = self._keyframe_tracks(self._ref_kf)
         else:
             ref = self._ref_kf
-            self._records.append(_FrameRecord(t, ref.id, invert(ref.T_world_cam) @ est.T_world_cam, ref.local_scale))
+            self._records.append(FrameRecord(t, ref.id, invert(ref.T_world_cam) @ est.T_world_cam, ref.local_scale))
         return TrackingResult(t, self._last_T.copy(), TrackingState.OK, est.n_matches, est.n_inliers, make_kf,
                               relocalised=relocalised, loop_closed=loop_closed, latency_ms=lat)
 
-    def _need_keyframe(self, index: int, est: FrameEstimate) -> bool:
-        """ORB-SLAM's rule, simplified for synchronous mapping: tracked share below a ratio of the reference
-        keyframe's determined points, or too long since the last keyframe. A point is determined by two views in
-        monocular mode but by one with depth, so a fresh RGB-D keyframe's points count from the start (counting
-        only points seen twice left RGB-D with nothing to compare against: no keyframe until the 10-frame gap)."""
-        c = self.config
-        since = index - self._last_kf_index
-        if since < 1 or est.n_inliers < c.keyframe_min_tracked:
-            return False
-        ref_pts = self.map.keyframe_points(self._ref_kf)
-        ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
-        return est.n_inliers < c.keyframe_tracked_ratio * ref_tracked or since >= c.keyframe_max_gap
-
-    def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
-                         est: FrameEstimate, lat: dict[str, float]) -> bool:
-        """Make the frame a keyframe, run local mapping and loop closure on it; True if a loop was closed."""
-        t0 = time.perf_counter()
-        keypoints, point_ids, image_fixed = est.keypoints, est.point_ids, est.image_fixed
-        followed = est.followed if est.followed is not None else PointTracks.empty()
-        # on a keyframe the flow posed where the descriptors confirm few of the followed points (dark frames), new
-        # points come from the followed candidates only: descriptor matches along epipolar lines there are mostly
-        # look-alikes, and those that pass the parallax test lie too near, which shrank the monocular map
-        flow_posed = est.followed is not None
-        epipolar = not flow_posed or self._descriptor_share >= self.config.flow_descriptor_share
-        made, X, young = self._triangulate_candidates(est.T_world_cam, flow_posed)
-        n_detected, n_followed, n_made = len(features), len(followed), len(made)
-        if n_followed or n_made:
-            # what optical flow followed becomes keypoints of the keyframe (with the map point's or the first
-            # keypoint's descriptor), so the keyframe observes it: bundle adjustment and culling see it
-            made_descriptors = [self.map.keyframes[k].features.descriptors[i] for k, i in zip(made.kf_id, made.keypoint)]
-            features = features.appended(
-                np.concatenate([followed.uv, made.uv]),
-                np.concatenate([self.map.points.descriptor[followed.point_ids],
-                                np.array(made_descriptors).reshape(n_made, features.dim)]))
-            keypoints = np.concatenate([keypoints, n_detected + np.arange(n_followed)])
-            point_ids = np.concatenate([point_ids, followed.point_ids])
-            m = n_followed + n_made
-            if kp_depth is not None:
-                kp_depth = np.concatenate([kp_depth, np.zeros(m, kp_depth.dtype)])
-            if image_fixed is not None:
-                image_fixed = np.concatenate([image_fixed, np.zeros(m, bool)])
-        kf = self.map.add_keyframe(index, t, est.T_world_cam, features, kp_depth, pose_from_depth=est.from_depth)
-        self.map.add_observations(kf, keypoints, point_ids)
-        for kf_id in np.unique(made.kf_id):  # triangulated candidates: a point seen by its first keyframe and this
-            rows = np.flatnonzero(made.kf_id == kf_id)
-            ids = self.map.add_points(self.map.keyframes[kf_id], made.keypoint[rows], X[rows])
-            self.map.add_observations(kf, n_detected + n_followed + rows, ids)
-        if kp_depth is not None:  # image-fixed keypoints that were outvoted would only give the map more of them
-            new = np.flatnonzero((kf.point_ids < 0) & (kp_depth > 0)
-                                 & (True if image_fixed is None else ~image_fixed))
-            X = transform(kf.T_world_cam, backproject(self.K, features.keypoints[new].astype(np.float64),
-                                                      kp_depth[new]))
-            self.map.add_points(kf, new, X)
-        lat.update({f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf, epipolar=epipolar).items()})
-        if self._image is not None:
-            self._candidates = self._new_candidates(kf, young, image_fixed)
-        self._add_to_database(kf)
-        self._ref_kf = kf
-        self._last_kf_index = index
-        self._records.append(_FrameRecord(t, kf.id, np.eye(4), kf.local_scale))
-        t1 = time.perf_counter()
-        loop_closed = False
-        if self._loops is not None:
-            loop = self._loops.process(kf)
-            loop_closed = loop is not None and loop.accepted
-            if loop_closed:
-                self._after_map_moved()
-        self._last_T = kf.T_world_cam.copy()
-        lat["mapping"] = (t1 - t0) * 1e3
-        lat["loop"] = (time.perf_counter() - t1) * 1e3
-        return loop_closed
-
-    def _after_map_moved(self) -> None:
-        """Keep the motion model's last pose on the (moved) current reference keyframe's frame."""
-        if self._last_T is not None and self._records:
-            r = self._records[-1]
-            kf = self.map.keyframes[r.ref_kf]
-            rel = r.T_ref_cam.copy()
-            rel[:3, 3] *= kf.local_scale / r.ref_scale
-            self._last_T = kf.T_world_cam @ rel
-
-    def _add_to_database(self, kf: Keyframe) -> None:
-        if self._database is not None:
-            self._database.add(kf.id, self.vocabulary.bow(kf.features.descriptors))

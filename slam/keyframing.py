@@ -1,0 +1,165 @@
+"""Keyframes: when a tracked frame becomes one, what it adds to the map (its depth, the points optical flow
+followed into it, candidates triangulated under enough parallax), and the candidates it leaves to follow.
+
+A mixin of slam.system.Slam: it works on the Slam's map, mapper, loop closer and tracking state.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from frontend.features import Features
+from slam.geometry import backproject, transform
+from slam.local_mapping import triangulate_checked
+from slam.map import Keyframe
+from slam.optical_flow import Candidates, PointTracks
+from slam.tracking import FrameEstimate
+
+
+@dataclass
+class FrameRecord:
+    """A tracked frame's pose relative to its reference keyframe (translation in that keyframe's scale then)."""
+
+    t: float
+    ref_kf: int
+    T_ref_cam: np.ndarray
+    ref_scale: float
+
+
+
+class Keyframing:
+    """Slam's keyframe decision and insertion, and the optical-flow candidates of its keyframes."""
+
+    def _keyframe_tracks(self, kf: Keyframe) -> PointTracks:
+        """Every map point a keyframe observes (the ones it made and those optical flow followed into it)."""
+        seen = np.flatnonzero(kf.point_ids >= 0)
+        return PointTracks(kf.features.keypoints[seen].astype(np.float64), kf.point_ids[seen])
+
+    def _new_candidates(self, kf: Keyframe, kept: Candidates | None,
+                        image_fixed: np.ndarray | None = None) -> Candidates:
+        """The candidates still followed, and the keyframe's strongest keypoints with no map point that are not
+        image-fixed and not already followed (within the fixed-pattern radius of one)."""
+        c = self.config
+        free = kf.point_ids < 0
+        if image_fixed is not None:
+            free[: len(image_fixed)] &= ~image_fixed
+        start = np.flatnonzero(free)
+        uv = kf.features.keypoints[start].astype(np.float64)
+        if kept is not None and len(kept) and len(start):
+            d2 = np.min(np.sum((uv[:, None, :] - kept.uv[None, :, :]) ** 2, axis=2), axis=1)
+            start, uv = start[d2 > c.fixed_pattern_px**2], uv[d2 > c.fixed_pattern_px**2]
+        room = max(c.flow_candidates - (len(kept) if kept is not None else 0), 0)
+        start, uv = start[:room], uv[:room]
+        fresh = Candidates(uv, np.full(len(start), kf.id, np.int64), start)
+        if kept is None:
+            return fresh
+        return Candidates(np.concatenate([kept.uv, fresh.uv]), np.concatenate([kept.kf_id, fresh.kf_id]),
+                          np.concatenate([kept.keypoint, fresh.keypoint]))
+
+    def _triangulate_candidates(self, T_world_cam: np.ndarray, triangulate: bool,
+                                ) -> tuple[Candidates, np.ndarray, Candidates]:
+        """Candidates this pose sees under enough parallax from their keyframe (with their world points; none unless
+        `triangulate`), and the rest still young enough to follow. A candidate whose keypoint got a map point
+        meanwhile is dropped."""
+        c, cand = self.config, self._candidates
+        if cand is None or not len(cand):
+            return Candidates.empty(), np.zeros((0, 3)), Candidates.empty()
+        X, good = np.zeros((len(cand), 3)), np.zeros(len(cand), bool)
+        free = np.zeros(len(cand), bool)
+        for kf_id in np.unique(cand.kf_id):
+            rows = np.flatnonzero(cand.kf_id == kf_id)
+            kf = self.map.keyframes[kf_id]
+            free[rows] = kf.point_ids[cand.keypoint[rows]] < 0
+            X[rows], good[rows] = triangulate_checked(
+                self.K, kf.T_world_cam, T_world_cam, kf.features.keypoints[cand.keypoint[rows]].astype(np.float64),
+                cand.uv[rows], c.pixel_sigma, c.flow_min_parallax_deg)
+        made = good & free & triangulate
+        young = free & ~made & (cand.kf_id > len(self.map.keyframes) - c.flow_candidate_keyframes)
+        return cand.subset(np.flatnonzero(made)), X[made], cand.subset(np.flatnonzero(young))
+
+    def _need_keyframe(self, index: int, est: FrameEstimate) -> bool:
+        """ORB-SLAM's rule, simplified for synchronous mapping: tracked share below a ratio of the reference
+        keyframe's determined points, or too long since the last keyframe. A point is determined by two views in
+        monocular mode but by one with depth, so a fresh RGB-D keyframe's points count from the start (counting
+        only points seen twice left RGB-D with nothing to compare against: no keyframe until the 10-frame gap)."""
+        c = self.config
+        since = index - self._last_kf_index
+        if since < 1 or est.n_inliers < c.keyframe_min_tracked:
+            return False
+        ref_pts = self.map.keyframe_points(self._ref_kf)
+        ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
+        return est.n_inliers < c.keyframe_tracked_ratio * ref_tracked or since >= c.keyframe_max_gap
+
+    def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
+                         est: FrameEstimate, lat: dict[str, float]) -> bool:
+        """Make the frame a keyframe, run local mapping and loop closure on it; True if a loop was closed."""
+        t0 = time.perf_counter()
+        keypoints, point_ids, image_fixed = est.keypoints, est.point_ids, est.image_fixed
+        followed = est.followed if est.followed is not None else PointTracks.empty()
+        # on a keyframe the flow posed where the descriptors confirm few of the followed points (dark frames), new
+        # points come from the followed candidates only: descriptor matches along epipolar lines there are mostly
+        # look-alikes, and those that pass the parallax test lie too near, which shrank the monocular map
+        flow_posed = est.followed is not None
+        epipolar = not flow_posed or self._descriptor_share >= self.config.flow_descriptor_share
+        made, X, young = self._triangulate_candidates(est.T_world_cam, flow_posed)
+        n_detected, n_followed, n_made = len(features), len(followed), len(made)
+        if n_followed or n_made:
+            # what optical flow followed becomes keypoints of the keyframe (with the map point's or the first
+            # keypoint's descriptor), so the keyframe observes it: bundle adjustment and culling see it
+            made_descriptors = [self.map.keyframes[k].features.descriptors[i] for k, i in zip(made.kf_id, made.keypoint)]
+            features = features.appended(
+                np.concatenate([followed.uv, made.uv]),
+                np.concatenate([self.map.points.descriptor[followed.point_ids],
+                                np.array(made_descriptors).reshape(n_made, features.dim)]))
+            keypoints = np.concatenate([keypoints, n_detected + np.arange(n_followed)])
+            point_ids = np.concatenate([point_ids, followed.point_ids])
+            m = n_followed + n_made
+            if kp_depth is not None:
+                kp_depth = np.concatenate([kp_depth, np.zeros(m, kp_depth.dtype)])
+            if image_fixed is not None:
+                image_fixed = np.concatenate([image_fixed, np.zeros(m, bool)])
+        kf = self.map.add_keyframe(index, t, est.T_world_cam, features, kp_depth, pose_from_depth=est.from_depth)
+        self.map.add_observations(kf, keypoints, point_ids)
+        for kf_id in np.unique(made.kf_id):  # triangulated candidates: a point seen by its first keyframe and this
+            rows = np.flatnonzero(made.kf_id == kf_id)
+            ids = self.map.add_points(self.map.keyframes[kf_id], made.keypoint[rows], X[rows])
+            self.map.add_observations(kf, n_detected + n_followed + rows, ids)
+        if kp_depth is not None:  # image-fixed keypoints that were outvoted would only give the map more of them
+            new = np.flatnonzero((kf.point_ids < 0) & (kp_depth > 0)
+                                 & (True if image_fixed is None else ~image_fixed))
+            X = transform(kf.T_world_cam, backproject(self.K, features.keypoints[new].astype(np.float64),
+                                                      kp_depth[new]))
+            self.map.add_points(kf, new, X)
+        lat.update({f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf, epipolar=epipolar).items()})
+        if self._image is not None:
+            self._candidates = self._new_candidates(kf, young, image_fixed)
+        self._add_to_database(kf)
+        self._ref_kf = kf
+        self._last_kf_index = index
+        self._records.append(FrameRecord(t, kf.id, np.eye(4), kf.local_scale))
+        t1 = time.perf_counter()
+        loop_closed = False
+        if self._loops is not None:
+            loop = self._loops.process(kf)
+            loop_closed = loop is not None and loop.accepted
+            if loop_closed:
+                self._after_map_moved()
+        self._last_T = kf.T_world_cam.copy()
+        lat["mapping"] = (t1 - t0) * 1e3
+        lat["loop"] = (time.perf_counter() - t1) * 1e3
+        return loop_closed
+
+    def _after_map_moved(self) -> None:
+        """Keep the motion model's last pose on the (moved) current reference keyframe's frame."""
+        if self._last_T is not None and self._records:
+            r = self._records[-1]
+            kf = self.map.keyframes[r.ref_kf]
+            rel = r.T_ref_cam.copy()
+            rel[:3, 3] *= kf.local_scale / r.ref_scale
+            self._last_T = kf.T_world_cam @ rel
+
+    def _add_to_database(self, kf: Keyframe) -> None:
+        if self._database is not None:
+            self._database.add(kf.id, self.vocabulary.bow(kf.features.descriptors))
