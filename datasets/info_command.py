@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from datasets.bag_reader import Recording, open_recording
-from datasets.bag_summary import RecordingSummary
-
+if TYPE_CHECKING:  # the reader is imported when there is a bag to read: `slam run` takes its flags from here
+    from datasets.bag_reader import Recording
+    from datasets.bag_summary import RecordingSummary
 
 
 def add_topic_flags(parser: argparse.ArgumentParser) -> None:
@@ -26,6 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from datasets.bag_reader import open_recording
+
     with open_recording(args.bag, ir_topic=args.ir_topic, depth_topic=args.depth_topic,
                         color_topic=args.color_topic) as rec:
         summary = rec.summary()

@@ -46,7 +46,8 @@ from datasets.sim.trajectories import SEQUENCES
 from datasets.trajectory import read_tum
 from slam.bench_table import RunRecord, csv_text, make_cells, markdown, results_json
 from slam.frontends import FRONTENDS, frontend_scales
-from slam.pipeline import FEATURES, ORACLE_FRONTEND, RunOptions, check_options, image_scale
+from slam.pipeline import ORACLE_FRONTEND
+from slam.run_options import FEATURES, RunOptions, check_options, image_scale
 
 SIM_RECORD = "bench-sim.json"  # beside a rendered sequence: the `slam sim` options it was rendered with
 RUN_RECORD = "bench-run.json"  # beside a run's report: the options it ran with

@@ -15,8 +15,7 @@ from pathlib import Path
 from datasets.errors import InputError
 from datasets.info_command import add_topic_flags
 from slam.frontends import FRONTENDS, frontend_scales
-from slam.pipeline import (FEATURES, MODES, RunOptions, check_options, open_run_recording, resolve_mode,
-                           run_recording)
+from slam.run_options import FEATURES, MODES, RunOptions, check_options, resolve_mode
 from slam.run_folder import OUTPUT_FILES, RECORDING_FILE, RunIdentity, claim, default_folder
 
 _RRD_IN_FOLDER = "\0in the run folder"
@@ -90,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     check_files(args)
     options = options_from(args)
     check_options(options)
+    from slam.pipeline import open_run_recording, run_recording  # the heavy part: cv2, the bag reader, then torch
     with open_run_recording(args.bag, options) as rec:
         mode, why = resolve_mode(options.mode, rec.streams, options.frontend)
         calibration = rec.ir1_calibration

@@ -18,7 +18,8 @@ from datasets.errors import InputError
 from datasets.training_inputs import check_training_scene, resolve_input
 from slam.cli import option_words
 from slam.frontends import FRONTENDS, frame_image
-from slam.pipeline import FEATURES, VOCABULARY_DIR
+from slam.pipeline import VOCABULARY_DIR
+from slam.run_options import FEATURES
 
 
 def configure(p: argparse.ArgumentParser) -> None:

@@ -1,6 +1,7 @@
 """`slam run` as a user meets it: the mode it picks, where it writes, what its report and console say, how fast it
 rejects a mistake."""
 import json
+import resource
 import subprocess
 import sys
 import time
@@ -105,14 +106,19 @@ def test_bad_flags_are_one_line_errors(tmp_path, capsys, argv, message):
 
 
 def test_a_missing_bag_is_rejected_in_under_a_second_without_the_heavy_imports():
+    """CPU time, not wall time: on a machine whose cores are busy (CI beside a training run) the wall clock measures
+    the neighbours; what the check controls is the work done before the answer."""
     probe = ("import sys, slam.cli; rc = slam.cli.main(['run', '/nonexistent.bag']); "
-             "print(rc, 'torch' in sys.modules, 'gtsam' in sys.modules)")
+             "print(rc, *(m in sys.modules for m in ('torch', 'gtsam', 'cv2', 'rosbags')))")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=60)
-    elapsed = time.perf_counter() - start
-    assert done.stdout.split() == ["2", "False", "False"], done.stderr
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    assert done.stdout.split() == ["2", "False", "False", "False", "False"], done.stderr
     assert done.stderr.strip() == "slam run: error: /nonexistent.bag: no such file or directory"
-    assert elapsed < 1.0, f"{elapsed:.2f} s to reject a missing file"
+    assert cpu < 1.0, f"{cpu:.2f} s of CPU ({wall:.2f} s wall) to reject a missing file"
 
 
 def test_interrupted_run_says_so_in_report_and_console(tmp_path, capsys, monkeypatch):
