@@ -254,6 +254,7 @@ def test_rerun_resumes_skipping_finished_runs_and_the_cached_sequence(tiny_bench
     assert (results["runs_run"], results["runs_reused"]) == (1, 2) and (runs / "raw-ir" / "report.json").is_file()
 
 
+@pytest.mark.slow
 def test_jobs_run_the_sequences_in_worker_processes_with_the_serial_results(tmp_path):
     argv = ["bench", "--scenes", "test-office", "--seqs", "fb", "--lights", "ll", "ell", "--frontends", "raw-ir",
             "ir-classical", "--seeds", "1", "--max-frames", "6", "--resize", "0.5", "--threads", "1", "--no-ablations",

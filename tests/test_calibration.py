@@ -92,6 +92,7 @@ def test_a_bag_without_camera_info_runs_with_the_given_calibration(tmp_path, bag
     assert (out / "report.json").is_file() and "note:" not in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_a_given_calibration_replaces_the_bags_with_a_printed_note(tmp_path, capsys):
     camera = read_camera_info_yaml(_yaml(tmp_path, CAMERA_CALIBRATION_YAML))
     with open_recording(SAMPLE) as rec:

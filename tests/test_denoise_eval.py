@@ -175,6 +175,7 @@ def test_align_undoes_a_shift_and_a_change_of_exposure():
     assert np.median(residual) < 1.5 < np.median(before)
 
 
+@pytest.mark.slow
 def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch, capsys, realir_folder):
     from slam import cli
 

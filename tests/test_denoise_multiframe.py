@@ -79,6 +79,7 @@ def test_training_inputs_stack_each_frame_with_the_one_before():
     assert item["input"].shape == (2, 32, 32)
 
 
+@pytest.mark.slow
 def test_training_a_two_frame_clear_ir_from_one_frame_weights(tmp_path):
     config = TrainConfig(model="clear-ir", out_dir=str(tmp_path / "one"), epochs=1, batch_size=2, crop=32,
                          crops_per_frame=2)

@@ -105,6 +105,7 @@ def test_bad_options_are_input_errors(tmp_path, option, value, message):
     assert not (tmp_path / "checkpoint.pt").exists()
 
 
+@pytest.mark.slow
 def test_same_seed_same_weights_and_the_record_beside_them(tmp_path):
     a = run_training(tmp_path / "a", seed=7)
     b = run_training(tmp_path / "b", seed=7)

@@ -18,6 +18,7 @@ from frontend.train import (TrainConfig, to_batch, adapted_heatmap, descriptor_l
 torch.set_num_threads(1)
 
 
+@pytest.mark.slow
 def test_a_short_training_teaches_the_detector_where_the_labelled_corners_are():
     """End to end: labels → 65-way loss → heatmap decoding → NMS → keypoints land on the shapes' corners.
 
@@ -168,6 +169,7 @@ def test_train_features_command_runs_both_stages_and_reports_bad_input(tmp_path,
         train_command.run(cli_args("--out", str(out), "--height", "50", "--steps", "1"))
 
 
+@pytest.mark.slow
 def test_joint_stage_takes_training_recordings_in_every_view_and_refuses_test_scenes(tmp_path, capsys):
     import slam.cli
     from frontend.training_frames import recording_frames

@@ -13,7 +13,8 @@ import slam.cli
 from datasets.bag_reader import open_recording
 from datasets.bag_writer import BagWriter
 from datasets.camera import Rig
-from slam.run_folder import default_folder
+from datasets.errors import InputError
+from slam.run_folder import RunIdentity, claim, default_folder
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "data" / "sample" / "test-office_sq1_ell" / "seq.bag"
@@ -35,6 +36,7 @@ def ir_only_bag(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_auto_mode_is_rgbd_with_aligned_depth_and_mono_without_and_says_so(tmp_path, capsys, ir_only_bag):
     assert run(SAMPLE, "--frontend", "raw-ir", "--max-frames", "3", "--out", tmp_path / "a") == 0
     assert "slam run: mode rgbd (auto: the recording has depth aligned to IR1)" in capsys.readouterr().out
@@ -67,6 +69,7 @@ def test_default_folder_keeps_bags_of_the_same_name_and_modes_apart(tmp_path):
                 default_folder(a, "clear-ir", "mono"), default_folder(a, "raw-ir", "rgbd")}) == 4
 
 
+@pytest.mark.slow
 def test_a_folder_holding_another_run_is_refused_unless_forced(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     first = ["--frontend", "raw-ir", "--max-frames", "3"]
@@ -85,6 +88,23 @@ def test_a_folder_holding_another_run_is_refused_unless_forced(tmp_path, capsys,
 
     assert run(SAMPLE, "--frontend", "raw-ir", "--max-frames", "3", "--mode", "mono", "--out", folder, "--force") == 0
     assert json.loads((folder / "report.json").read_text())["mode"] == "mono"
+
+
+def test_claiming_a_folder_refuses_another_run_and_clears_a_replaced_runs_outputs(tmp_path):
+    rgbd, mono = RunIdentity("/b/seq.bag", {"mode": "rgbd"}), RunIdentity("/b/seq.bag", {"mode": "mono"})
+    claim(tmp_path, rgbd, force=False)
+    for name in ("trajectory.tum", "report.json", "recording.rrd"):
+        (tmp_path / name).write_text("rgbd")
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="holds the run of /b/seq.bag --mode rgbd; refusing"):
+        claim(tmp_path, mono, force=False)
+    assert (tmp_path / "report.json").read_text() == "rgbd"
+    claim(tmp_path, rgbd, force=False)  # the same run again: its old outputs go, so none outlives the new run
+    assert not (tmp_path / "recording.rrd").exists() and (tmp_path / "notes.txt").read_text() == "mine"
+    (tmp_path / "report.json").write_text("rgbd")
+    claim(tmp_path, mono, force=True)
+    assert not (tmp_path / "report.json").exists()
+    assert json.loads((tmp_path / "run.json").read_text())["settings"] == {"mode": "mono"}
 
 
 def test_a_folder_with_outputs_of_unknown_origin_is_refused(tmp_path, capsys):
@@ -121,6 +141,7 @@ def test_a_missing_bag_is_rejected_in_under_a_second_without_the_heavy_imports()
     assert cpu < 1.0, f"{cpu:.2f} s of CPU ({wall:.2f} s wall) to reject a missing file"
 
 
+@pytest.mark.slow
 def test_interrupted_run_says_so_in_report_and_console(tmp_path, capsys, monkeypatch):
     from slam.system import Slam
 
@@ -144,6 +165,7 @@ def test_interrupted_run_says_so_in_report_and_console(tmp_path, capsys, monkeyp
     assert "| interrupted | yes" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_interrupted_before_the_first_frame_says_nothing_was_written(tmp_path, capsys, monkeypatch):
     from slam.system import Slam
 

@@ -2,6 +2,8 @@
 import hashlib
 from pathlib import Path
 
+import pytest
+
 import slam.cli
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "sample" / "test-office_sq1_ell"
@@ -13,6 +15,7 @@ def test_sample_matches_its_recorded_sha256():
         assert hashlib.sha256((SAMPLE / name).read_bytes()).hexdigest() == digest, name
 
 
+@pytest.mark.slow
 def test_info_on_the_sample(capsys):
     assert slam.cli.main(["info", str(SAMPLE / "seq.bag")]) == 0
     out = capsys.readouterr().out

@@ -76,6 +76,7 @@ def corner_scores(extractor, seed: int = 3, images: int = 12) -> tuple[float, fl
     return found / max(corners, 1), hits / max(keypoints, 1)
 
 
+@pytest.mark.slow
 def test_shipped_superpoint_matches_its_record_and_finds_corners():
     from frontend.registry import make_extractor
     from frontend.superpoint import SHIPPED_WEIGHTS

@@ -53,6 +53,7 @@ def run(rendered, mode):
     return slam, gt, results
 
 
+@pytest.mark.slow
 def test_monocular_initialises_early_and_tracks_the_corner(rendered):
     slam, gt, results = run(rendered, "mono")
     ok = np.array([r.state is TrackingState.OK for r in results])
@@ -63,6 +64,7 @@ def test_monocular_initialises_early_and_tracks_the_corner(rendered):
     assert ate(gt, traj, "sim3").stats.rmse < 0.03 * path_length(gt)
 
 
+@pytest.mark.slow
 def test_rgbd_initialises_on_the_first_frame_and_tracks_every_frame(rendered):
     slam, gt, results = run(rendered, "rgbd")
     assert results[0].initialised
@@ -72,6 +74,7 @@ def test_rgbd_initialises_on_the_first_frame_and_tracks_every_frame(rendered):
     assert rigid.stats.rmse < 0.01 * path_length(gt)
 
 
+@pytest.mark.slow
 def test_optical_flow_follows_a_capped_spread_of_the_map_points_and_still_tracks(rendered, monkeypatch):
     import slam.system
 
@@ -131,12 +134,14 @@ def run_dark(denoised, with_images: bool, **config):
     return np.mean([r.state is TrackingState.OK for r in results]), slam.trajectory()
 
 
+@pytest.mark.slow
 def test_monocular_on_denoised_dark_frames_tracks_more_with_optical_flow(denoised):
     tracked_flow, _ = run_dark(denoised, True)
     tracked_descriptors, _ = run_dark(denoised, False)
     assert tracked_flow >= 0.65 and tracked_flow > tracked_descriptors + 0.1
 
 
+@pytest.mark.slow
 def test_points_made_from_followed_candidates_keep_the_monocular_scale(denoised):
     gt = denoised[1]
     # new points from the followed candidates only (the rule for frames whose descriptors confirm few followed

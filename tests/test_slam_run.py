@@ -14,6 +14,7 @@ def run(*argv):
     return slam.cli.main(["run", *map(str, argv)])
 
 
+@pytest.mark.slow
 def test_run_writes_trajectory_and_report(tmp_path, capsys):
     out = tmp_path / "out"
     assert run(SAMPLE, "--frontend", "ir-classical", "--max-frames", "30", "--out", out, "--rrd", tmp_path / "r.rrd") == 0
@@ -31,6 +32,7 @@ def test_run_writes_trajectory_and_report(tmp_path, capsys):
         assert 0 < lat["tracker"]["mean"] <= lat["track_total"]["mean"]
 
 
+@pytest.mark.slow
 def test_never_initialising_says_dni_and_prints_no_number(tmp_path, capsys):
     # two frames cannot initialise a monocular map: the report must say DNI, not an RMSE
     out = tmp_path / "dni"
@@ -97,6 +99,7 @@ def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tab
     assert cell.runs == 1 and cell.tracked_share == pytest.approx(70 / 90)
 
 
+@pytest.mark.slow
 def test_learned_ir_frontends_run_at_half_size_unless_resize_says_otherwise(tmp_path):
     assert image_scale(RunOptions(frontend="clear-ir")) == 0.5 and image_scale(RunOptions(frontend="unet")) == 0.5
     assert image_scale(RunOptions(frontend="clear-ir", resize=1.0)) == 1.0
@@ -107,6 +110,7 @@ def test_learned_ir_frontends_run_at_half_size_unless_resize_says_otherwise(tmp_
     assert report["image_scale"] == 0.5 and "images x0.5" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_rgbd_reports_the_frames_depth_odometry_posed_and_the_flag_turns_it_off(tmp_path):
     for flag, state in (([], "on"), (["--no-depth-odometry"], "off (--no-depth-odometry)")):
         out = tmp_path / state.split()[0]
@@ -118,6 +122,7 @@ def test_rgbd_reports_the_frames_depth_odometry_posed_and_the_flag_turns_it_off(
         assert ("slam/depth_odometry" in report["latency_ms"]) == (state == "on")
 
 
+@pytest.mark.slow
 def test_each_frontend_runs_the_optical_flow_with_its_own_window(tmp_path, monkeypatch):
     import slam.system
 

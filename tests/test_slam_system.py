@@ -57,6 +57,7 @@ def first_ok(results):
     return next(i for i, r in enumerate(results) if r.state is TrackingState.OK)
 
 
+@pytest.mark.slow
 def test_monocular_sq1_initialises_and_tracks_the_whole_lap(world):
     slam, gt, results = run(world, "sq1", "mono")
     start = first_ok(results)
@@ -96,6 +97,7 @@ def distance_to_room(world, X):
     return np.minimum(walls, np.abs(X[:, 2] - world.room_min[2]))
 
 
+@pytest.mark.slow
 def test_rgbd_sq1_is_metric(world):
     slam, gt, results = run(world, "sq1", "rgbd")
     assert results[0].state is TrackingState.OK and results[0].initialised
@@ -139,6 +141,7 @@ def test_random_features_do_not_initialise(world):
     assert "matches" in slam.init_failure
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode, use_vocabulary", [("mono", True), ("rgbd", False)])
 def test_lost_then_relocalised(world, vocabulary, mode, use_vocabulary):
     blank = range(45, 52)
@@ -157,6 +160,7 @@ def test_lost_then_relocalised(world, vocabulary, mode, use_vocabulary):
     assert ate(gt, traj, "sim3" if mode == "mono" else "se3").stats.rmse < 0.01 * path_length(gt)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["mono", "rgbd"])
 def test_a_loss_relocalisation_cannot_recover_restarts_mapping_in_the_old_frame(world, mode):
     """After a blackout the room looks different (every descriptor negated, as if the lighting changed): the old map
@@ -297,6 +301,7 @@ def projector_fixed(n: int, dim: int, seed: int = 7):
     return hook
 
 
+@pytest.mark.slow
 def test_features_fixed_in_the_image_do_not_hold_the_camera_still(world):
     """More image-fixed keypoints than scene ones, with depth: with the check the RGB-D feature tracker follows the
     scene, without it the image-fixed matches win and the estimate barely moves (the failure seen on denoised dark
@@ -313,6 +318,7 @@ def test_features_fixed_in_the_image_do_not_hold_the_camera_still(world):
     assert results["off"][1] < 0.25, results
 
 
+@pytest.mark.slow
 def test_a_depth_pose_both_icp_starts_agree_on_stands_against_noisy_features(world):
     """Features as poor as denoised dark IR (3 px noise, 40 % outliers): PnP fits its own pose best, so the ICP pose
     keeps fewer of its inliers though it is the better one. Where ICP from the motion model and from the features'
