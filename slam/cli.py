@@ -16,7 +16,7 @@ from datasets.errors import InputError
 # name -> (module implementing it, one-line help shown by `slam --help`)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("slam.run_command", "run SLAM on a RealSense bag: preprocess (--frontend), extract, track, map, close loops"),
-    "bench": ("slam.bench_command", "the paper's Table 2 on simulator test scenes: FB/SQ1/SQ2 x LL/ELL x frontends x seeds"),
+    "bench": ("slam.bench.command", "the paper's Table 2 on simulator test scenes: FB/SQ1/SQ2 x LL/ELL x frontends x seeds"),
     "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
     "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag"),
     "build-vocabulary": ("slam.vocabulary_command", "build the place-recognition vocabulary from training recordings"),

@@ -12,9 +12,9 @@ import torch
 
 import slam.cli
 from datasets.trajectory import Trajectory
-from slam import bench_command as bench
-from slam.bench_plot import COLOURS, Track, draw_top_view
-from slam.bench_table import RunRecord, make_cell, markdown, targets
+from slam.bench import command as bench
+from slam.bench.plot import COLOURS, Track, draw_top_view
+from slam.bench.table import RunRecord, make_cell, markdown, targets
 from slam.pipeline import ORACLE_FRONTEND, RunOptions
 from slam.run_report import Accuracy, RunReport
 
@@ -287,7 +287,7 @@ def test_bad_flags_are_one_line_exit_2(tmp_path, capsys, argv, message):
 
 def test_weights_flag_scores_candidate_weights_instead_of_the_shipped_file(tmp_path):
     from denoise.weights import build_model, default_weights_path, save_weights
-    from slam.bench_command import build_denoisers
+    from slam.bench.command import build_denoisers
 
     torch.manual_seed(0)
     candidate = tmp_path / "candidate.pt"

@@ -76,7 +76,7 @@ def test_headline_says_when_the_estimate_held_still():
 
 
 def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tabulate():
-    from slam.bench_table import RunRecord, make_cell
+    from slam.bench.table import RunRecord, make_cell
     from slam.run_report import LoopRecord, RunReport
 
     report = RunReport(bag="s.bag", frontend="clear-ir", features="orb", mode="mono", frames=90, tracked=70,

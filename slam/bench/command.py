@@ -44,7 +44,7 @@ from datasets.sim.lighting import PRESETS
 from datasets.sim.scenes import TEST_SCENES
 from datasets.sim.trajectories import SEQUENCES
 from datasets.trajectory import read_tum
-from slam.bench_table import RunRecord, csv_text, make_cells, markdown, results_json
+from slam.bench.table import RunRecord, csv_text, make_cells, markdown, results_json
 from slam.frontends import FRONTENDS, frontend_scales
 from slam.pipeline import ORACLE_FRONTEND
 from slam.run_options import FEATURES, RunOptions, check_options, image_scale
@@ -179,7 +179,7 @@ def frontend_choice(frontend: str):
 class PlannedRun:
     sequence: Sequence
     frontend: str
-    variant: str  # "main", "no-loop", "rgbd" or "rgbd-no-loop" (see slam.bench_table.RunRecord)
+    variant: str  # "main", "no-loop", "rgbd" or "rgbd-no-loop" (see slam.bench.table.RunRecord)
 
     @property
     def name(self) -> str:
@@ -287,7 +287,7 @@ def code_sha256() -> str:
     import denoise
     import frontend
 
-    return source_sha256([Path(m.__file__).parent for m in (datasets, denoise, frontend)] + [Path(__file__).parent])
+    return source_sha256([Path(m.__file__).parent for m in (datasets, denoise, frontend)] + [Path(__file__).parents[1]])
 
 
 def run_record(options: RunOptions, bag: Path, weights_sha256: str | None) -> dict:
@@ -344,7 +344,7 @@ def _tracked_camera(bag: Path, frontend: str):
 
 def write_plots(settings: Settings, records: list[RunRecord]) -> list[str]:
     """One top view per rendered sequence (first seed): every frontend's estimate over the ground truth."""
-    from slam.bench_plot import Track, align_to_ground_truth, write_top_view
+    from slam.bench.plot import Track, align_to_ground_truth, write_top_view
 
     paths = []
     by_sequence: dict[str, list[RunRecord]] = {}
