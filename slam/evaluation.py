@@ -40,6 +40,10 @@ class Alignment:
         poses[:, :3, 3] = self.scale * traj.positions @ self.R.T + self.t
         return Trajectory(traj.t.copy(), poses)
 
+    def to_estimate_frame(self, positions: np.ndarray) -> np.ndarray:
+        """Ground-truth positions (N×3) carried into the estimate's frame, so the two can be drawn together."""
+        return (positions - self.t) @ self.R / self.scale
+
 
 def associate(gt: Trajectory, est: Trajectory, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
     """Indices (i_gt, i_est) pairing each estimate with the nearest ground-truth stamp within max_dt, one-to-one."""

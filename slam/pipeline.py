@@ -35,8 +35,9 @@ def stage_stats(samples: dict[str, list[float]]) -> dict[str, dict[str, float]]:
             for k, v in samples.items() if v}
 
 
-def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
-    """ATE (Sim(3)-aligned for monocular, SE(3) for RGB-D) and RPE, or None with fewer than 3 matched poses."""
+def accuracy(gt: Trajectory, est: Trajectory, mode: str):
+    """(Accuracy, the AteResult it came from): ATE (Sim(3)-aligned for monocular, SE(3) for RGB-D) and RPE; None
+    with fewer than 3 matched poses. The AteResult's alignment draws the truth in the estimate's frame."""
     from slam.evaluation import ate, path_length, rpe, still_rmse
 
     if len(est) < 3:
@@ -50,7 +51,7 @@ def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
     s = result.stats
     return Accuracy(alignment=alignment, ate_rmse=s.rmse, ate_mean=s.mean, ate_std=s.std,
                     rpe_rmse=rel.rmse, scale=result.alignment.scale, n_poses=s.n, path_length=path_length(result.gt),
-                    estimated_path_length=path_length(result.aligned), still_rmse=still_rmse(result.gt))
+                    estimated_path_length=path_length(result.aligned), still_rmse=still_rmse(result.gt)), result
 
 
 def loop_records(slam, gt: Trajectory | None, mode: str) -> list[LoopRecord]:
@@ -150,8 +151,6 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             from viz.rerun_log import RunLogger
 
             logger = RunLogger(options.rrd, camera, name=f"{bag.stem}_{options.frontend}")
-            if gt is not None:
-                logger.log_ground_truth(gt)
         latency: dict[str, list[float]] = {}
         init_frame, n, interrupted = None, 0, False
         bar = tqdm(total=total, desc=f"slam {options.frontend}", unit="frame", disable=None, file=sys.stderr,
@@ -210,6 +209,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         est = slam.trajectory()
         write_tum(out / "trajectory.tum", est)
         write_tum(out / "keyframes.tum", slam.keyframe_trajectory())
+        scored = accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None
         stats = slam.stats
         report = RunReport(
             bag=str(bag), frontend=options.frontend if truth is None else ORACLE_FRONTEND, features=options.features,
@@ -220,12 +220,16 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
             interrupted=interrupted, latency_ms=stage_stats(latency), depth_posed=stats.n_depth_posed,
             depth_odometry=_depth_odometry_state(options),
-            accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None,
+            accuracy=scored[0] if scored else None,
             loops=loop_records(slam, gt, options.mode))
         report.write(out)
         if logger is not None:
             logger.log_map(n, est.t[-1] if len(est) else 0.0, slam.map_points())
             if len(est):
                 logger.log_final_trajectory(est)
+            if scored:
+                ate_result = scored[1]
+                logger.log_ground_truth(ate_result.alignment.to_estimate_frame(gt.positions))
+                logger.log_errors(ate_result.aligned.t, ate_result.errors)
             logger.close()
     return report

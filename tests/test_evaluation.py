@@ -117,3 +117,18 @@ def test_a_collapsing_monocular_map_scores_like_standing_still_and_is_called_so(
     collapsed = accuracy(collapsing)
     assert collapsed.held_still and not accuracy(consistent).held_still
     assert collapsed.estimated_path_length > 0.25 * collapsed.path_length  # the jitter, inflated: no help there
+
+
+@pytest.mark.parametrize("align", ["sim3", "se3"])
+def test_the_truth_carried_into_the_estimates_frame_lies_on_the_estimate(align):
+    """What the rerun view draws: the ground truth moved by the inverse of the ATE's alignment, so an accurate
+    estimate and the truth overlap where they are drawn, and their distance there is the ATE error (times the scale)."""
+    gt = make_trajectory("sq1", np.zeros(2), 1.3, np.array([3, 0, 0.5]), seed=2)
+    est = distorted_estimate(gt, scale=0.37 if align == "sim3" else 1.0)
+    result = ate(gt, est, align)
+    i_gt, i_est = associate(gt, est)
+    drawn = result.alignment.to_estimate_frame(gt.positions[i_gt])
+    apart = np.linalg.norm(drawn - est.positions[i_est], axis=1) * result.alignment.scale
+    np.testing.assert_allclose(apart, result.errors, atol=1e-9)
+    unaligned = np.linalg.norm(gt.positions[i_gt] - est.positions[i_est], axis=1)
+    assert result.stats.rmse < 0.2 and unaligned.min() > 0.5  # drawn in their own frames they would lie apart
