@@ -16,7 +16,7 @@ from datasets.errors import InputError
 from datasets.info_command import add_topic_flags
 from slam.frontends import FRONTENDS, frontend_scales
 from slam.run_options import FEATURES, MODES, RunOptions, check_options, resolve_mode
-from slam.run_folder import OUTPUT_FILES, RECORDING_FILE, RunIdentity, claim, default_folder
+from slam.run_folder import RECORDING_FILE, RunIdentity, check, default_folder, record, snapshot, written_since
 
 _RRD_IN_FOLDER = "\0in the run folder"
 
@@ -80,11 +80,6 @@ def identity(bag: Path, options: RunOptions) -> RunIdentity:
     return RunIdentity(str(bag.resolve()), settings)
 
 
-def _kept(out: Path) -> str:
-    kept = [name for name in OUTPUT_FILES if (out / name).exists()]
-    return f"kept in {out}/: {', '.join(kept)}" if kept else "nothing written"
-
-
 def run(args: argparse.Namespace) -> int:
     check_files(args)
     options = options_from(args)
@@ -97,14 +92,18 @@ def run(args: argparse.Namespace) -> int:
     if calibration == "given, replacing the bag's":
         print(f"slam run: note: IR1 intrinsics from {args.calibration}, not the bag's camera_info")
     out: Path = args.out or default_folder(args.bag, args.frontend, mode)
-    claim(out, identity(args.bag, replace(options, mode=mode)), force=args.force)
+    this_run = identity(args.bag, replace(options, mode=mode))
+    check(out, this_run, force=args.force)
     if args.rrd == _RRD_IN_FOLDER:
         options = replace(options, rrd=out / RECORDING_FILE)
+    before = snapshot(out)
     try:
         report = run_recording(args.bag, out, options)  # resolves --mode auto as above, and records why
     except KeyboardInterrupt:
-        print(f"slam run: interrupted; {_kept(out)}")
+        written = written_since(out, before)
+        print(f"slam run: interrupted; " + (f"written in {out}/: {', '.join(written)}" if written else "nothing written"))
         return 130
+    record(out, this_run, written_since(out, before))
     print(report.headline())
     print(("interrupted: the frames before Ctrl-C are " if report.interrupted else "outputs ")
           + f"in {out}/ (trajectory.tum, keyframes.tum, report.md, report.json)"

@@ -1,9 +1,10 @@
 """Where a `slam run` writes, so that two runs never mix their outputs.
 
 The default folder is named after the bag's folder and name, the frontend and the mode: simulated bags are all called
-seq.bag, and a monocular run must not replace an RGB-D run's results. A folder is claimed by writing run.json (which
-run it holds) before anything else; a folder holding another run's outputs is refused unless forced, and claiming
-removes the outputs of the run it replaces, so no file of an earlier run is left beside the new ones.
+seq.bag, and a monocular run must not replace an RGB-D run's results. A folder holding another run's outputs is
+refused before the run unless forced (`check`); once the run has written its outputs, `record` removes what the
+earlier run left beside them and writes run.json (which run the folder holds). A run that fails on the way leaves
+the earlier run's outputs and run.json as they were.
 """
 from __future__ import annotations
 
@@ -47,14 +48,36 @@ def _held_identity(folder: Path) -> RunIdentity | None:
         return None
 
 
-def claim(folder: Path, identity: RunIdentity, force: bool) -> None:
-    """Make `folder` this run's: refuse (InputError) if it holds another run's outputs and not `force`; then remove
-    the outputs of the run it held and record this run as its owner."""
-    outputs = [folder / name for name in OUTPUT_FILES if (folder / name).exists()]
+def check(folder: Path, identity: RunIdentity, force: bool) -> None:
+    """InputError if `folder` holds another run's outputs (or outputs of unknown origin) and not `force`."""
+    if not any((folder / name).exists() for name in OUTPUT_FILES) or force:
+        return
     held = _held_identity(folder)
-    if outputs and held != identity and not force:
+    if held != identity:
         what = f"the run of {held.describe()}" if held else "outputs of another run"
         raise InputError(f"{folder}: holds {what}; refusing to replace them (give another --out, or --force)")
-    for path in outputs:
-        path.unlink()
+
+
+def snapshot(folder: Path) -> dict[str, tuple[int, int]]:
+    """Each output's (inode, mtime in ns): every output is written to a new file and renamed, so both change."""
+    out = {}
+    for name in OUTPUT_FILES:
+        try:
+            st = (folder / name).stat()
+        except OSError:
+            continue
+        out[name] = (st.st_ino, st.st_mtime_ns)
+    return out
+
+
+def written_since(folder: Path, before: dict[str, tuple[int, int]]) -> list[str]:
+    """The outputs in `folder` written since `before` was taken."""
+    return [name for name, signature in snapshot(folder).items() if before.get(name) != signature]
+
+
+def record(folder: Path, identity: RunIdentity, written: list[str]) -> None:
+    """Make `folder` this run's: remove the outputs it did not write (an earlier run's) and write run.json."""
+    for name in OUTPUT_FILES:
+        if name not in written and (folder / name).exists():
+            (folder / name).unlink()
     atomic_write_text(folder / RUN_FILE, json.dumps(asdict(identity), indent=2) + "\n")

@@ -14,7 +14,7 @@ from datasets.bag_reader import open_recording
 from datasets.bag_writer import BagWriter
 from datasets.camera import Rig
 from datasets.errors import InputError
-from slam.run_folder import RunIdentity, claim, default_folder
+from slam.run_folder import RunIdentity, check, default_folder, record, snapshot, written_since
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "data" / "sample" / "test-office_sq1_ell" / "seq.bag"
@@ -89,22 +89,32 @@ def test_a_folder_holding_another_run_is_refused_unless_forced(tmp_path, capsys,
     assert run(SAMPLE, "--frontend", "raw-ir", "--max-frames", "3", "--mode", "mono", "--out", folder, "--force") == 0
     assert json.loads((folder / "report.json").read_text())["mode"] == "mono"
 
+    # a forced run that fails on the way leaves the outputs, and the record, of the run before
+    assert run(SAMPLE, "--frontend", "rgb", "--out", folder, "--force") == 2
+    assert "needs a colour stream" in capsys.readouterr().err
+    assert json.loads((folder / "report.json").read_text())["mode"] == "mono"
+    assert json.loads((folder / "run.json").read_text())["settings"]["mode"] == "mono"
 
-def test_claiming_a_folder_refuses_another_run_and_clears_a_replaced_runs_outputs(tmp_path):
+
+def test_a_folder_is_refused_to_another_run_and_keeps_only_the_outputs_of_the_run_that_wrote_last(tmp_path):
     rgbd, mono = RunIdentity("/b/seq.bag", {"mode": "rgbd"}), RunIdentity("/b/seq.bag", {"mode": "mono"})
-    claim(tmp_path, rgbd, force=False)
+    check(tmp_path, mono, force=False)  # an empty folder takes any run
+    before = snapshot(tmp_path)
     for name in ("trajectory.tum", "report.json", "recording.rrd"):
         (tmp_path / name).write_text("rgbd")
     (tmp_path / "notes.txt").write_text("mine")
+    record(tmp_path, rgbd, written_since(tmp_path, before))
     with pytest.raises(InputError, match="holds the run of /b/seq.bag --mode rgbd; refusing"):
-        claim(tmp_path, mono, force=False)
-    assert (tmp_path / "report.json").read_text() == "rgbd"
-    claim(tmp_path, rgbd, force=False)  # the same run again: its old outputs go, so none outlives the new run
-    assert not (tmp_path / "recording.rrd").exists() and (tmp_path / "notes.txt").read_text() == "mine"
-    (tmp_path / "report.json").write_text("rgbd")
-    claim(tmp_path, mono, force=True)
-    assert not (tmp_path / "report.json").exists()
-    assert json.loads((tmp_path / "run.json").read_text())["settings"] == {"mode": "mono"}
+        check(tmp_path, mono, force=False)
+    check(tmp_path, rgbd, force=False)  # the same run again
+    before = snapshot(tmp_path)
+    (tmp_path / "report.json").unlink()
+    (tmp_path / "report.json").write_text("rgbd again")  # a new file, as every output is written
+    assert written_since(tmp_path, before) == ["report.json"]
+    record(tmp_path, rgbd, written_since(tmp_path, before))  # the earlier run's other outputs go
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "report.json", "run.json"]
+    check(tmp_path, mono, force=True)
+    assert json.loads((tmp_path / "run.json").read_text())["settings"] == {"mode": "rgbd"}  # until mono has run
 
 
 def test_a_folder_with_outputs_of_unknown_origin_is_refused(tmp_path, capsys):
