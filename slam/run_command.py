@@ -101,7 +101,9 @@ def run(args: argparse.Namespace) -> int:
         report = run_recording(args.bag, out, options)  # resolves --mode auto as above, and records why
     except KeyboardInterrupt:
         written = written_since(out, before)
-        print(f"slam run: interrupted; " + (f"written in {out}/: {', '.join(written)}" if written else "nothing written"))
+        if written:  # stopped while writing: the folder is this run's, with what it finished
+            record(out, this_run, written)
+        print("slam run: interrupted; " + (f"written in {out}/: {', '.join(written)}" if written else "nothing written"))
         return 130
     record(out, this_run, written_since(out, before))
     print(report.headline())
