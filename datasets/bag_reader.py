@@ -124,6 +124,11 @@ class Recording(RigReader):
         self.ground_truth_source: str | None = None
 
     @property
+    def frame_count(self) -> int:
+        """IR1 messages in the bag: the most frames `frames()` can yield."""
+        return self.topics[self.layout.ir.image].count
+
+    @property
     def streams(self) -> dict[str, StreamFormat]:
         """The image streams in use ("ir", "depth", "color", "ir2") with topic, resolution and encoding."""
         return {role: StreamFormat(s.image, self._first_images[role].width, self._first_images[role].height,

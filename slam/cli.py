@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("slam.run_command", "run SLAM on a RealSense bag: preprocess (--frontend), extract, track, map, close loops"),
     "bench": ("slam.bench.command", "the paper's Table 2 on simulator test scenes: FB/SQ1/SQ2 x LL/ELL x frontends x seeds"),
     "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
+    "record": ("datasets.record_command", "capture a connected D455 (IR1 + depth, emitter on) into a bag for slam run"),
     "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2 at well-lit/LL/ELL) into a bag"),
     "build-vocabulary": ("slam.vocabulary_command", "build the place-recognition vocabulary from training recordings"),
     "denoise": ("denoise.denoise_command", "denoise IR frames: a bag (adds a denoised IR1 topic beside the raw one), an image or a folder"),

@@ -96,14 +96,15 @@ def _vocabulary(options: RunOptions):
 
 
 def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, leave_progress: bool = True,
-                  oracle_truth: Path | None = None) -> RunReport:
+                  oracle_truth: Path | None = None, source=None) -> RunReport:
     """Run SLAM over `bag` into `out` and return the report (also written there as report.json / report.md).
 
     `denoiser` reuses an already built preprocessing model (a benchmark builds each once); by default the one of
     `options.frontend` is built here. `leave_progress=False` clears the per-frame bar when the run ends.
     `oracle_truth` (a `slam sim` truth folder; `slam bench` only, never `slam run`) feeds the tracker the clean
     target of each IR frame instead of the preprocessed one: an upper bound that tells a denoiser's failure from
-    the SLAM's own; the report names the frontend ORACLE_FRONTEND.
+    the SLAM's own; the report names the frontend ORACLE_FRONTEND. `source` is an opened recording to read instead
+    of `bag` (a datasets.live.LiveCamera; `bag` then only names it), closed here.
     """
     check_options(options)
     choice = FRONTENDS[options.frontend]
@@ -115,7 +116,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
     from slam.system import TRACKER_STAGES, Slam
 
     torch.set_num_threads(options.threads)
-    with open_run_recording(bag, options) as rec:
+    with source if source is not None else open_run_recording(bag, options) as rec:
         mode, mode_choice = resolve_mode(options.mode, rec.streams, options.frontend)
         options = replace(options, mode=mode)
         camera, T_ir1_cam = camera_for(choice, rec.rig, str(bag))
@@ -140,9 +141,9 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         gt = read_tum(options.gt) if options.gt else rec.ground_truth
         if gt is not None and choice.stream == "color":
             gt = Trajectory(gt.t, gt.poses @ T_ir1_cam)  # ground truth of IR1 moved onto the colour camera
-        total = rec.topics[rec.streams["ir"].topic].count
+        total = rec.frame_count  # None for a camera: it runs until Ctrl-C
         if options.max_frames:
-            total = min(total, options.max_frames)
+            total = min(total or options.max_frames, options.max_frames)
         config = SlamConfig(loop_closure=vocabulary is not None, depth_scale=rec.rig.depth_scale,
                             depth_odometry=options.depth_odometry, flow_window=choice.flow_window)
         slam = Slam(camera, mode=options.mode, config=config, vocabulary=vocabulary)
@@ -159,7 +160,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         try:
             t_read = time.perf_counter()
             for frame in frames:
-                if n >= total:
+                if total is not None and n >= total:
                     break
                 if choice.stream == "ir" and frame.emitter_on is False:
                     continue  # emitter on/off mode: the dark frames carry no dots and no scene
@@ -219,6 +220,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
             interrupted=interrupted, latency_ms=stage_stats(latency), depth_posed=stats.n_depth_posed,
+            frames_dropped=getattr(rec, "dropped", None),
             depth_odometry=_depth_odometry_state(options),
             accuracy=scored[0] if scored else None,
             loops=loop_records(slam, gt, options.mode))

@@ -1,4 +1,5 @@
-"""`slam run BAG`: preprocess, extract, track, map and close loops over a RealSense recording.
+"""`slam run BAG` (or `slam run --live`): preprocess, extract, track, map and close loops over a RealSense recording,
+or over what a connected D455 sees (datasets/live.py; Ctrl-C ends it, `--record FILE` keeps the camera's frames).
 
 Into the run's folder (--out, default runs/PARENT-STEM_FRONTEND_MODE): trajectory.tum, keyframes.tum, report.json /
 report.md (the verdict, mode, tracking, loops, latency and, with ground truth, ATE and RPE), run.json (which run
@@ -9,6 +10,7 @@ slam.pipeline.run_recording, shared with `slam bench`.
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -22,7 +24,12 @@ _RRD_IN_FOLDER = "\0in the run folder"
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("bag", type=Path, help="ROS1 .bag file or ROS2 bag folder")
+    p.add_argument("bag", type=Path, nargs="?", help="ROS1 .bag file or ROS2 bag folder (or --live)")
+    p.add_argument("--live", action="store_true",
+                   help="run on a connected D455 (pyrealsense2): IR1 + depth at 640x480, 30 Hz, emitter on")
+    p.add_argument("--laser-power", type=float, default=150.0, metavar="MW", help="--live: the emitter's power, 0-360")
+    p.add_argument("--record", type=Path, default=None, metavar="FILE",
+                   help="--live: also write every frame the camera sent to this .bag")
     p.add_argument("--frontend", default="clear-ir", choices=list(FRONTENDS),
                    help="preprocessing; IR frontends track IR1, rgb/clahe/retinex/zero-dce the colour stream in grey")
     p.add_argument("--features", default="orb", choices=FEATURES, help="keypoint extractor")
@@ -63,7 +70,18 @@ def options_from(args: argparse.Namespace) -> RunOptions:
 
 def check_files(args: argparse.Namespace) -> None:
     """Every file the flags name exists, and --rrd names a .rrd: reported before anything slow is imported."""
-    if not args.bag.exists():
+    if (args.bag is None) == (not args.live):
+        raise InputError("give a bag, or --live for a connected camera" if args.bag is None
+                         else f"{args.bag}: give a bag or --live, not both")
+    if not args.live:
+        for flag in ("record",):
+            if getattr(args, flag) is not None:
+                raise InputError(f"--{flag} is for --live runs")
+    elif args.gt or args.calibration:
+        raise InputError("--gt and --calibration are for bags: the camera reports its own calibration")
+    if args.record is not None and args.record.suffix != ".bag":
+        raise InputError(f"--record {args.record}: expected a file name ending in .bag")
+    if args.bag is not None and not args.bag.exists():
         raise InputError(f"{args.bag}: no such file or directory")
     for flag in ("gt", "calibration", "weights", "feature_weights", "vocabulary"):
         path = getattr(args, flag)
@@ -85,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
     options = options_from(args)
     check_options(options)
     from slam.pipeline import open_run_recording, run_recording  # the heavy part: cv2, the bag reader, then torch
+    if args.live:
+        return _run_live(args, options, run_recording)
     with open_run_recording(args.bag, options) as rec:
         mode, why = resolve_mode(options.mode, rec.streams, options.frontend)
         calibration = rec.ir1_calibration
@@ -92,13 +112,35 @@ def run(args: argparse.Namespace) -> int:
     if calibration == "given, replacing the bag's":
         print(f"slam run: note: IR1 intrinsics from {args.calibration}, not the bag's camera_info")
     out: Path = args.out or default_folder(args.bag, args.frontend, mode)
-    this_run = identity(args.bag, replace(options, mode=mode))
+    return _run_into(out, identity(args.bag, replace(options, mode=mode)), args, options,
+                     lambda o: run_recording(args.bag, out, o))
+
+
+def _run_live(args: argparse.Namespace, options: RunOptions, run_recording) -> int:
+    """A run on the connected camera, into runs/live-DATE-TIME_FRONTEND_MODE unless --out says otherwise."""
+    from datasets.live import LiveCamera
+
+    camera = LiveCamera(laser_power=args.laser_power, color=FRONTENDS[args.frontend].stream == "color",
+                        record_to=args.record)
+    try:
+        mode, why = resolve_mode(options.mode, camera.streams, options.frontend)
+        print(f"slam run: mode {mode} ({why}); Ctrl-C ends the run")
+        name = f"live-{time.strftime('%Y%m%d-%H%M%S')}"
+        out: Path = args.out or Path("runs") / f"{name}_{args.frontend}_{mode}"
+        this_run = RunIdentity(f"camera:{name}", {k: str(v) for k, v in asdict(options).items() if v is not None})
+        return _run_into(out, this_run, args, options, lambda o: run_recording(Path(name), out, o, source=camera))
+    finally:
+        camera.close()
+
+
+def _run_into(out: Path, this_run: RunIdentity, args: argparse.Namespace, options: RunOptions, run) -> int:
+    """`run(options)` into `out`, which must not hold another run's outputs (unless --force)."""
     check(out, this_run, force=args.force)
     if args.rrd == _RRD_IN_FOLDER:
         options = replace(options, rrd=out / RECORDING_FILE)
     before = snapshot(out)
     try:
-        report = run_recording(args.bag, out, options)  # resolves --mode auto as above, and records why
+        report = run(options)  # resolves --mode auto as above, and records why
     except KeyboardInterrupt:
         written = written_since(out, before)
         if written:  # stopped while writing: the folder is this run's, with what it finished

@@ -75,6 +75,7 @@ class RunReport:
     mode_choice: str = ""  # why this mode: "--mode rgbd", or what `--mode auto` found in the recording
     depth_odometry: str = "off"  # "on", "off (--no-depth-odometry)" or "off (monocular)"
     depth_posed: int = 0  # tracked frames whose pose came from depth odometry
+    frames_dropped: int | None = None  # live camera: framesets it delivered while the run was busy (None: a bag)
     latency_ms: dict[str, dict[str, float]] = field(default_factory=dict)  # stage -> mean / median / p95
     accuracy: Accuracy | None = None
     loops: list[LoopRecord] = field(default_factory=list)
@@ -103,6 +104,8 @@ class RunReport:
     def headline(self) -> str:
         """One line for the terminal."""
         cut = f" (interrupted after {self.frames} frames)" if self.interrupted else ""
+        if self.frames_dropped:
+            cut += f" ({self.frames_dropped} camera frames dropped while busy)"
         if self.dni:
             why = f"; last attempt: {self.init_failure}" if self.init_failure else ""
             return f"{self.frontend}, {self.mode}{cut}: DNI (did not initialise in {self.frames} frames{why})"
@@ -145,6 +148,8 @@ class RunReport:
                  f"| mode | {self.mode}" + (f" ({self.mode_choice})" if self.mode_choice else "") + " |",
                  f"| interrupted | {'yes: Ctrl-C stopped it; the figures cover the frames before' if self.interrupted else 'no'} |",
                  f"| frames | {self.frames} |",
+                 *([] if self.frames_dropped is None else
+                   [f"| frames dropped (the camera outran the run) | {self.frames_dropped} |"]),
                  f"| initialisation | {self._initialisation()} |",
                  f"| tracked | {self.tracked} ({self.tracked_share:.1%}) |",
                  f"| keyframes / map points | {self.keyframes} / {self.map_points} |",
