@@ -16,8 +16,9 @@ from datasets.errors import InputError
 # name -> (module implementing it, one-line help shown by `slam --help`)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("slam.run_command", "run SLAM on a RealSense bag: preprocess (--frontend), extract, track, map, close loops"),
-    "bench": ("slam.bench_command", "the paper's Table 2 on simulator test scenes: FB/SQ1/SQ2 x LL/ELL x frontends x seeds"),
+    "bench": ("slam.bench.command", "the paper's Table 2 on simulator test scenes: FB/SQ1/SQ2 x LL/ELL x frontends x seeds"),
     "info": ("datasets.info_command", "summarise a RealSense bag: layout, topics, rates, emitter mode, ground truth"),
+    "record": ("datasets.record_command", "capture a connected D455 (IR1 + depth, emitter on) into a bag for slam run"),
     "sim": ("datasets.sim.command", "render a simulated D455 sequence (FB/SQ1/SQ2, or the paper's at 30 Hz; well-lit/LL/ELL) into a bag"),
     "build-vocabulary": ("slam.vocabulary_command", "build the place-recognition vocabulary from training recordings"),
     "denoise": ("denoise.denoise_command", "denoise IR frames: a bag (adds a denoised IR1 topic beside the raw one), an image or a folder"),
@@ -97,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"slam {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"slam {args.command}: interrupted; outputs written so far are kept", file=sys.stderr)
+        print(f"slam {args.command}: interrupted (files already complete are kept: each is written whole or not at all)",
+              file=sys.stderr)
         return 130
     except BrokenPipeError:  # `slam info BAG | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

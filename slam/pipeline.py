@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -21,51 +21,11 @@ from datasets.bag_reader import open_recording
 from datasets.errors import InputError
 from datasets.trajectory import Trajectory, read_tum, write_tum
 from slam.frontends import FRONTENDS, camera_for, frame_image
+from slam.run_options import RunOptions, check_options, image_scale, resolve_mode
 from slam.run_report import Accuracy, LoopRecord, RunReport
 
-FEATURES = ("orb", "superpoint", "xfeat")
 ORACLE_FRONTEND = "clean-oracle"  # `slam bench` only: the simulator's clean target in place of the preprocessing
 VOCABULARY_DIR = Path(__file__).resolve().parent / "vocabularies"  # shipped place-recognition vocabularies
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """How to run one recording: the `slam run` flags other than the bag and the output folder."""
-
-    frontend: str = "clear-ir"
-    features: str = "orb"
-    mode: str = "mono"  # "mono" or "rgbd"
-    gt: Path | None = None  # ground-truth TUM file (None: ground truth in the bag, if any)
-    rrd: Path | None = None  # rerun recording to write
-    loop_closure: bool = True
-    depth_odometry: bool = True  # rgbd: ICP on the depth poses the frame when it can (slam/depth_odometry.py)
-    max_frames: int | None = None
-    resize: float | None = None  # image scale; None: the frontend's own (FrontendChoice.scale)
-    weights: Path | None = None  # denoiser weights (None: the shipped file)
-    feature_weights: Path | None = None
-    vocabulary: Path | None = None  # None: the shipped vocabulary of `features`
-    top_k: int = 1000
-    threads: int = 2
-    ir_topic: str | None = None
-    depth_topic: str | None = None
-    color_topic: str | None = None
-
-
-def image_scale(options: RunOptions) -> float:
-    """The scale a run's images are resized by: --resize, else the frontend's default."""
-    return options.resize if options.resize is not None else FRONTENDS[options.frontend].scale
-
-
-def check_options(options: RunOptions) -> None:
-    """Reject bad options before anything is opened or built (InputError naming the flag)."""
-    if options.frontend not in FRONTENDS:
-        raise InputError(f"--frontend {options.frontend}: choose from {', '.join(FRONTENDS)}")
-    if options.resize is not None and not 0 < options.resize <= 4:
-        raise InputError(f"--resize {options.resize}: expected a scale in (0, 4]")
-    if options.max_frames is not None and options.max_frames < 1:
-        raise InputError(f"--max-frames must be >= 1, got {options.max_frames}")
-    if options.mode == "rgbd" and FRONTENDS[options.frontend].stream != "ir":
-        raise InputError(f"--mode rgbd: depth is aligned to IR1, so it needs an IR frontend, not {options.frontend}")
 
 
 def stage_stats(samples: dict[str, list[float]]) -> dict[str, dict[str, float]]:
@@ -75,8 +35,9 @@ def stage_stats(samples: dict[str, list[float]]) -> dict[str, dict[str, float]]:
             for k, v in samples.items() if v}
 
 
-def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
-    """ATE (Sim(3)-aligned for monocular, SE(3) for RGB-D) and RPE, or None with fewer than 3 matched poses."""
+def accuracy(gt: Trajectory, est: Trajectory, mode: str):
+    """(Accuracy, the AteResult it came from): ATE (Sim(3)-aligned for monocular, SE(3) for RGB-D) and RPE; None
+    with fewer than 3 matched poses. The AteResult's alignment draws the truth in the estimate's frame."""
     from slam.evaluation import ate, path_length, rpe, still_rmse
 
     if len(est) < 3:
@@ -90,7 +51,7 @@ def accuracy(gt: Trajectory, est: Trajectory, mode: str) -> Accuracy | None:
     s = result.stats
     return Accuracy(alignment=alignment, ate_rmse=s.rmse, ate_mean=s.mean, ate_std=s.std,
                     rpe_rmse=rel.rmse, scale=result.alignment.scale, n_poses=s.n, path_length=path_length(result.gt),
-                    estimated_path_length=path_length(result.aligned), still_rmse=still_rmse(result.gt))
+                    estimated_path_length=path_length(result.aligned), still_rmse=still_rmse(result.gt)), result
 
 
 def loop_records(slam, gt: Trajectory | None, mode: str) -> list[LoopRecord]:
@@ -107,6 +68,21 @@ def loop_records(slam, gt: Trajectory | None, mode: str) -> list[LoopRecord]:
     return records
 
 
+def open_run_recording(bag: Path, options: RunOptions):
+    """The recording with the run's topics and calibration (--calibration read here: its errors name the file)."""
+    from datasets.calibration import read_camera_info_yaml
+
+    ir1 = read_camera_info_yaml(options.calibration) if options.calibration else None
+    return open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
+                          color_topic=options.color_topic, ir1_camera=ir1)
+
+
+def _depth_odometry_state(options: RunOptions) -> str:
+    if options.mode != "rgbd":
+        return "off (monocular)"
+    return "on" if options.depth_odometry else "off (--no-depth-odometry)"
+
+
 def _vocabulary(options: RunOptions):
     """The vocabulary for loop closure and relocalisation, or None with the reason it is off."""
     from slam.vocabulary import Vocabulary
@@ -120,14 +96,15 @@ def _vocabulary(options: RunOptions):
 
 
 def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, leave_progress: bool = True,
-                  oracle_truth: Path | None = None) -> RunReport:
+                  oracle_truth: Path | None = None, source=None) -> RunReport:
     """Run SLAM over `bag` into `out` and return the report (also written there as report.json / report.md).
 
     `denoiser` reuses an already built preprocessing model (a benchmark builds each once); by default the one of
     `options.frontend` is built here. `leave_progress=False` clears the per-frame bar when the run ends.
     `oracle_truth` (a `slam sim` truth folder; `slam bench` only, never `slam run`) feeds the tracker the clean
     target of each IR frame instead of the preprocessed one: an upper bound that tells a denoiser's failure from
-    the SLAM's own; the report names the frontend ORACLE_FRONTEND.
+    the SLAM's own; the report names the frontend ORACLE_FRONTEND. `source` is an opened recording to read instead
+    of `bag` (a datasets.live.LiveCamera; `bag` then only names it), closed here.
     """
     check_options(options)
     choice = FRONTENDS[options.frontend]
@@ -139,8 +116,9 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
     from slam.system import TRACKER_STAGES, Slam
 
     torch.set_num_threads(options.threads)
-    with open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
-                        color_topic=options.color_topic) as rec:
+    with source if source is not None else open_run_recording(bag, options) as rec:
+        mode, mode_choice = resolve_mode(options.mode, rec.streams, options.frontend)
+        options = replace(options, mode=mode)
         camera, T_ir1_cam = camera_for(choice, rec.rig, str(bag))
         truth = None
         if oracle_truth is not None:
@@ -163,9 +141,9 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         gt = read_tum(options.gt) if options.gt else rec.ground_truth
         if gt is not None and choice.stream == "color":
             gt = Trajectory(gt.t, gt.poses @ T_ir1_cam)  # ground truth of IR1 moved onto the colour camera
-        total = rec.topics[rec.streams["ir"].topic].count
+        total = rec.frame_count  # None for a camera: it runs until Ctrl-C
         if options.max_frames:
-            total = min(total, options.max_frames)
+            total = min(total or options.max_frames, options.max_frames)
         config = SlamConfig(loop_closure=vocabulary is not None, depth_scale=rec.rig.depth_scale,
                             depth_odometry=options.depth_odometry, flow_window=choice.flow_window)
         slam = Slam(camera, mode=options.mode, config=config, vocabulary=vocabulary)
@@ -174,8 +152,6 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             from viz.rerun_log import RunLogger
 
             logger = RunLogger(options.rrd, camera, name=f"{bag.stem}_{options.frontend}")
-            if gt is not None:
-                logger.log_ground_truth(gt)
         latency: dict[str, list[float]] = {}
         init_frame, n, interrupted = None, 0, False
         bar = tqdm(total=total, desc=f"slam {options.frontend}", unit="frame", disable=None, file=sys.stderr,
@@ -188,7 +164,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         try:
             t_read = time.perf_counter()
             for frame in frames:
-                if n >= total:
+                if total is not None and n >= total:
                     break
                 if choice.stream == "ir" and frame.emitter_on is False:
                     continue  # emitter on/off mode: the dark frames carry no dots and no scene
@@ -234,28 +210,36 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         finally:
             bar.close()
         if n == 0:
+            if interrupted:
+                raise KeyboardInterrupt
             raise InputError(f"{bag}: no usable {choice.stream} frames")
         if not interrupted:
             slam.finish()
         est = slam.trajectory()
         write_tum(out / "trajectory.tum", est)
         write_tum(out / "keyframes.tum", slam.keyframe_trajectory())
+        scored = accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None
         stats = slam.stats
         report = RunReport(
             bag=str(bag), frontend=options.frontend if truth is None else ORACLE_FRONTEND, features=options.features,
-            mode=options.mode, image_scale=scale, frames=n,
+            mode=options.mode, mode_choice=mode_choice, image_scale=scale, frames=n,
             tracked=stats.n_tracked, keyframes=stats.n_keyframes, map_points=stats.n_map_points,
             initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
             reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,
             interrupted=interrupted, latency_ms=stage_stats(latency), depth_posed=stats.n_depth_posed,
-            depth_odometry="on" if options.depth_odometry else "off (--no-depth-odometry)",
-            accuracy=accuracy(gt, est, options.mode) if gt is not None and init_frame is not None else None,
+            frames_dropped=getattr(rec, "dropped", None),
+            depth_odometry=_depth_odometry_state(options),
+            accuracy=scored[0] if scored else None,
             loops=loop_records(slam, gt, options.mode))
         report.write(out)
         if logger is not None:
             logger.log_map(n, est.t[-1] if len(est) else 0.0, slam.map_points())
             if len(est):
                 logger.log_final_trajectory(est)
+            if scored:
+                ate_result = scored[1]
+                logger.log_ground_truth(ate_result.alignment.to_estimate_frame(gt.positions))
+                logger.log_errors(ate_result.aligned.t, ate_result.errors)
             logger.close()
     return report

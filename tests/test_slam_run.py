@@ -14,6 +14,7 @@ def run(*argv):
     return slam.cli.main(["run", *map(str, argv)])
 
 
+@pytest.mark.slow
 def test_run_writes_trajectory_and_report(tmp_path, capsys):
     out = tmp_path / "out"
     assert run(SAMPLE, "--frontend", "ir-classical", "--max-frames", "30", "--out", out, "--rrd", tmp_path / "r.rrd") == 0
@@ -22,7 +23,7 @@ def test_run_writes_trajectory_and_report(tmp_path, capsys):
     assert isinstance(report["reinitialisations"], int) and report["reinitialisations"] >= 0
     assert (out / "trajectory.tum").is_file() and (out / "keyframes.tum").is_file() and (out / "report.md").is_file()
     assert (tmp_path / "r.rrd").stat().st_size > 0
-    headline = capsys.readouterr().out.splitlines()[0]
+    headline = capsys.readouterr().out.splitlines()[1]  # after the line that names the mode
     if report["dni"]:
         assert "DNI" in headline and "RMSE" not in headline and report["accuracy"] is None
     else:
@@ -31,13 +32,14 @@ def test_run_writes_trajectory_and_report(tmp_path, capsys):
         assert 0 < lat["tracker"]["mean"] <= lat["track_total"]["mean"]
 
 
+@pytest.mark.slow
 def test_never_initialising_says_dni_and_prints_no_number(tmp_path, capsys):
     # two frames cannot initialise a monocular map: the report must say DNI, not an RMSE
     out = tmp_path / "dni"
-    assert run(SAMPLE, "--frontend", "raw-ir", "--max-frames", "1", "--out", out) == 0
+    assert run(SAMPLE, "--frontend", "raw-ir", "--mode", "mono", "--max-frames", "1", "--out", out) == 0
     report = json.loads((out / "report.json").read_text())
     assert report["dni"] and report["accuracy"] is None
-    line = capsys.readouterr().out.splitlines()[0]
+    line = capsys.readouterr().out.splitlines()[1]
     assert "DNI" in line and "RMSE" not in line
     # and says why, in the terminal and the report
     assert "needs a second view" in line and "needs a second view" in report["init_failure"]
@@ -74,7 +76,7 @@ def test_headline_says_when_the_estimate_held_still():
 
 
 def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tabulate():
-    from slam.bench_table import RunRecord, make_cell
+    from slam.bench.table import RunRecord, make_cell
     from slam.run_report import LoopRecord, RunReport
 
     report = RunReport(bag="s.bag", frontend="clear-ir", features="orb", mode="mono", frames=90, tracked=70,
@@ -97,6 +99,7 @@ def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tab
     assert cell.runs == 1 and cell.tracked_share == pytest.approx(70 / 90)
 
 
+@pytest.mark.slow
 def test_learned_ir_frontends_run_at_half_size_unless_resize_says_otherwise(tmp_path):
     assert image_scale(RunOptions(frontend="clear-ir")) == 0.5 and image_scale(RunOptions(frontend="unet")) == 0.5
     assert image_scale(RunOptions(frontend="clear-ir", resize=1.0)) == 1.0
@@ -107,6 +110,7 @@ def test_learned_ir_frontends_run_at_half_size_unless_resize_says_otherwise(tmp_
     assert report["image_scale"] == 0.5 and "images x0.5" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_rgbd_reports_the_frames_depth_odometry_posed_and_the_flag_turns_it_off(tmp_path):
     for flag, state in (([], "on"), (["--no-depth-odometry"], "off (--no-depth-odometry)")):
         out = tmp_path / state.split()[0]
@@ -118,6 +122,7 @@ def test_rgbd_reports_the_frames_depth_odometry_posed_and_the_flag_turns_it_off(
         assert ("slam/depth_odometry" in report["latency_ms"]) == (state == "on")
 
 
+@pytest.mark.slow
 def test_each_frontend_runs_the_optical_flow_with_its_own_window(tmp_path, monkeypatch):
     import slam.system
 
