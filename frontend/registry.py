@@ -13,6 +13,8 @@ EXTRACTORS: dict[str, str] = {
     "superpoint": "frontend.superpoint:SuperPointExtractor",
     "orb": "frontend.orb:OrbExtractor",
     "xfeat": "frontend.xfeat:XFeatExtractor",
+    "aliked": "frontend.aliked:AlikedExtractor",
+    "disk": "frontend.disk:DiskExtractor",
 }
 
 

@@ -5,7 +5,6 @@ layout by frontend.train) load unchanged.
 """
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,9 +16,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from datasets.errors import InputError
-from frontend.base import Extractor, ExtractorOptions
+from denoise.weights import read_torch_file
 from frontend.features import Features
 from frontend.keypoints import cell_heatmap, detect_peaks, sample_descriptors
+from frontend.network import NetworkExtractor, NetworkOptions, resolve_device
 
 CELL = 8  # three 2×2 max-pools
 # trained here by `slam train-features` (shapes, then joint on training-scene frames); record and sha256 beside it
@@ -88,13 +88,7 @@ def check_state_dict(state: Mapping[str, Any], source: str) -> dict[str, torch.T
 
 def load_superpoint_state(path: str | Path) -> dict[str, torch.Tensor]:
     """Read and check a weights file (a bare state dict, or a frontend.train checkpoint holding one under "model")."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: SuperPoint weights file not found")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many types for truncated or foreign files
-        raise InputError(f"{path}: not a readable PyTorch weights file ({type(e).__name__})") from None
+    state = read_torch_file(path, "SuperPoint weights file")
     if isinstance(state, Mapping) and isinstance(state.get("model"), Mapping):
         state = state["model"]
     if not isinstance(state, Mapping):
@@ -109,17 +103,6 @@ def random_superpoint(seed: int = 0) -> SuperPointNet:
         return SuperPointNet()
 
 
-def resolve_device(owner: str, name: str) -> torch.device:
-    """A torch device from a user's string, or InputError when it is malformed or not present on this machine."""
-    try:
-        device = torch.device(name)
-    except RuntimeError:
-        raise InputError(f"{owner}: {name!r} is not a torch device (cpu, cuda, cuda:1, ...)") from None
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise InputError(f"{owner}: device {name!r} asked for but no CUDA device is available")
-    return device
-
-
 def pad_to_cell(images: torch.Tensor) -> torch.Tensor:
     """Replicate-pad (B,1,H,W) on the bottom/right to multiples of the 8-pixel cell (keeps the cell grid in place)."""
     h, w = images.shape[-2:]
@@ -128,15 +111,13 @@ def pad_to_cell(images: torch.Tensor) -> torch.Tensor:
 
 
 @dataclass(frozen=True)
-class SuperPointOptions(ExtractorOptions):
+class SuperPointOptions(NetworkOptions):
     """SuperPoint scores are cell-softmax probabilities: 0.005 is the SuperGlue default threshold."""
 
-    device: str = "cpu"
     subpixel: bool = True
-    max_batch: int = 8
 
 
-class SuperPointExtractor(Extractor):
+class SuperPointExtractor(NetworkExtractor):
     """Keypoints from the detector heatmap (max-pool NMS, parabola sub-pixel), descriptors sampled from the 1/8 map.
 
     weights: a superpoint_v1.pth-layout file (default: the shipped one), a state dict, "random" (timing, tests), or
@@ -166,24 +147,11 @@ class SuperPointExtractor(Extractor):
         # channels-last lets oneDNN pick faster convolution kernels (≈1.4× on CPU at 640×480), same numbers
         self.net = net.to(self.device).eval().to(memory_format=torch.channels_last)
 
-    def _extract_checked(self, images: list[np.ndarray]) -> list[Features]:
-        by_shape: dict[tuple[int, int], list[int]] = defaultdict(list)
-        for i, im in enumerate(images):
-            by_shape[im.shape].append(i)
-        results: list[Features | None] = [None] * len(images)
-        step = max(1, self.options.max_batch)
-        for indices in by_shape.values():
-            for start in range(0, len(indices), step):
-                chunk = indices[start:start + step]
-                for i, feats in zip(chunk, self._extract_same_size([images[i] for i in chunk])):
-                    results[i] = feats
-        return results  # type: ignore[return-value]
-
     @torch.inference_mode()
     def _extract_same_size(self, images: list[np.ndarray]) -> list[Features]:
         h, w = images[0].shape
-        batch = torch.from_numpy(np.stack(images)[:, None]).to(self.device, torch.float32) / 255.0
-        logits, descriptor_maps = self.net(pad_to_cell(batch).contiguous(memory_format=torch.channels_last))
+        batch = pad_to_cell(self._batch(images)).contiguous(memory_format=torch.channels_last)
+        logits, descriptor_maps = self.net(batch)
         heatmap = cell_heatmap(logits, CELL)[..., :h, :w]
         o = self.options
         peaks = detect_peaks(heatmap, nms_radius=o.nms_radius, threshold=o.detection_threshold, border=o.border,

@@ -23,7 +23,7 @@ from datasets.trajectory import Trajectory, read_tum, write_tum
 from slam.frontends import FRONTENDS, camera_for, frame_image
 from slam.run_report import Accuracy, LoopRecord, RunReport
 
-FEATURES = ("orb", "superpoint", "xfeat")
+FEATURES = ("orb", "superpoint", "xfeat", "aliked", "disk")
 ORACLE_FRONTEND = "clean-oracle"  # `slam bench` only: the simulator's clean target in place of the preprocessing
 VOCABULARY_DIR = Path(__file__).resolve().parent / "vocabularies"  # shipped place-recognition vocabularies
 
