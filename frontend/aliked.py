@@ -27,19 +27,31 @@ DEFAULT_VARIANT = "aliked-t16"  # the smallest: 64-d descriptors (docs/features-
 SOFTMAX_TEMPERATURE = 0.1  # DKD's, tuned by its authors
 
 
+def max_filter(scores: torch.Tensor, radius: int) -> torch.Tensor:
+    """(B,1,H,W) maximum over each (2r+1)² window, edges padded with -inf: a row pass then a column pass of shifted
+    maxima (CPU max_pool2d also computes indices and is 5-10× slower)."""
+    h, w = scores.shape[-2:]
+    padded = F.pad(scores, (radius, radius, 0, 0), value=-torch.inf)
+    rows = padded[..., 0:w]
+    for d in range(1, 2 * radius + 1):
+        rows = torch.maximum(rows, padded[..., d:d + w])
+    padded = F.pad(rows, (0, 0, radius, radius), value=-torch.inf)
+    out = padded[..., 0:h, :]
+    for d in range(1, 2 * radius + 1):
+        out = torch.maximum(out, padded[..., d:d + h, :])
+    return out
+
+
 def suppress_non_maxima(scores: torch.Tensor, radius: int) -> torch.Tensor:
     """(B,1,H,W) scores kept only at local maxima of their (2r+1)² window, zero elsewhere.
 
     Two more rounds (as in SuperGlue) let a maximum hidden only by a suppressed neighbour's window come back.
     """
-    def pool(t: torch.Tensor) -> torch.Tensor:
-        return F.max_pool2d(t, 2 * radius + 1, stride=1, padding=radius)
-
-    is_max = scores == pool(scores)
+    is_max = scores == max_filter(scores, radius)
     for _ in range(2):
-        near = pool(is_max.float()) > 0
+        near = max_filter(is_max.to(scores.dtype), radius) > 0
         rest = scores.masked_fill(near, 0.0)
-        is_max |= (rest == pool(rest)) & ~near
+        is_max |= (rest == max_filter(rest, radius)) & ~near
     return scores.masked_fill(~is_max, 0.0)
 
 
@@ -106,13 +118,14 @@ class AlikedExtractor(NetworkExtractor):
         net.load_state_dict(state, strict=True)
         self.descriptor_dim = config.dim
         self.device = resolve_device("aliked", self.options.device)
-        self.net = net.to(self.device).eval()
+        # channels-last lets oneDNN pick faster convolution kernels (≈1.2-1.4× here), same numbers
+        self.net = net.to(self.device).eval().to(memory_format=torch.channels_last)
 
     @torch.inference_mode()
     def _extract_same_size(self, images: list[np.ndarray]) -> list[Features]:
         h, w = images[0].shape
         batch = self._batch(images)
-        score_maps, feature_maps = self.net(batch.expand(-1, 3, -1, -1))
+        score_maps, stages = self.net(batch.expand(-1, 3, -1, -1).contiguous(memory_format=torch.channels_last))
         o = self.options
         r = o.nms_radius
         peaks = suppress_non_maxima(score_maps, r)
@@ -121,7 +134,7 @@ class AlikedExtractor(NetworkExtractor):
         peaks[..., :, :r] = 0
         peaks[..., :, w - r:] = 0
         out = []
-        for score_map, peak_map, feature_map in zip(score_maps[:, 0], peaks[:, 0], feature_maps):
+        for i, (score_map, peak_map) in enumerate(zip(score_maps[:, 0], peaks[:, 0])):
             xy, scores = soft_argmax_peaks(score_map, (peak_map > o.detection_threshold).nonzero(), r)
             keep = torch.from_numpy(self._border_mask(xy.cpu().numpy(), (w, h))).to(xy.device)
             xy, scores = xy[keep], scores[keep]
@@ -129,7 +142,8 @@ class AlikedExtractor(NetworkExtractor):
             if o.top_k:
                 order = order[:o.top_k]
             xy, scores = xy[order], scores[order]
-            desc = self.net.desc_head(feature_map, xy) if len(xy) else torch.zeros(0, self.descriptor_dim)
+            desc = self.net.desc_head([s[i] for s in stages], xy, h, w) if len(xy) \
+                else torch.zeros(0, self.descriptor_dim)
             out.append(Features(xy.cpu().numpy().astype(np.float32), scores.cpu().numpy().astype(np.float32),
                                 desc.cpu().numpy().astype(np.float32), False, (w, h)))
         return out

@@ -23,20 +23,21 @@ def pixel_grid(x: torch.Tensor, y: torch.Tensor, width: int, height: int) -> tor
 def deform_conv2d(x: torch.Tensor, offset: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     """Deformable convolution (DCNv1, Dai et al. 2017), stride 1, same padding, no bias, one offset group.
 
-    offset (B, 2·k², H, W) holds a (dy, dx) per tap, tap-major (torchvision's order); each input channel is sampled
-    bilinearly at the shifted taps and the kernel weights the samples, as one 1×1 convolution over channel × tap.
+    offset (B, 2·k², H, W) holds a (dy, dx) per tap, tap-major (torchvision's order). Each output pixel's k×k taps
+    are sampled bilinearly into a k×k block of a (kH, kW) image, which the kernel then convolves with stride k: the
+    kernel keeps its shape, so the graph exports to ONNX.
     """
     b, c, h, w = x.shape
     k = weight.shape[-1]
-    offset = offset.view(b, k * k, 2, h, w)
+    offset = offset.view(b, k, k, 2, h, w)
     r = torch.arange(k, dtype=x.dtype, device=x.device) - k // 2
-    tap_dy, tap_dx = (t.reshape(1, k * k, 1, 1) for t in torch.meshgrid(r, r, indexing="ij"))
-    rows = torch.arange(h, dtype=x.dtype, device=x.device).view(1, 1, h, 1)
-    cols = torch.arange(w, dtype=x.dtype, device=x.device).view(1, 1, 1, w)
-    grid = pixel_grid(cols + tap_dx + offset[:, :, 1], rows + tap_dy + offset[:, :, 0], w, h)
-    sampled = F.grid_sample(x, grid.view(b, k * k * h, w, 2), mode="bilinear", padding_mode="zeros",
-                            align_corners=False)  # (b, c, k²·h, w): channel-major, tap-minor once reshaped
-    return F.conv2d(sampled.view(b, c * k * k, h, w), weight.reshape(weight.shape[0], c * k * k, 1, 1))
+    rows = torch.arange(h, dtype=x.dtype, device=x.device).view(1, 1, 1, h, 1)
+    cols = torch.arange(w, dtype=x.dtype, device=x.device).view(1, 1, 1, 1, w)
+    y = rows + r.view(1, k, 1, 1, 1) + offset[:, :, :, 0]  # (b, ki, kj, h, w)
+    x_ = cols + r.view(1, 1, k, 1, 1) + offset[:, :, :, 1]
+    grid = pixel_grid(x_, y, w, h).permute(0, 3, 1, 4, 2, 5).reshape(b, h * k, w * k, 2)  # row h·k+ki, col w·k+kj
+    sampled = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    return F.conv2d(sampled, weight, stride=k)
 
 
 class DeformConv2d(nn.Module):
@@ -74,6 +75,42 @@ class Block(nn.Module):
         return F.selu(y + self.downsample(x)) if self.downsample is not None else F.selu(y)
 
 
+def padding(height: int, width: int) -> tuple[int, int, int, int]:
+    """(top, bottom, left, right) replicate padding that takes an image to multiples of PAD_TO, split evenly."""
+    ph, pw = (-height) % PAD_TO, (-width) % PAD_TO
+    return ph // 2, ph - ph // 2, pw // 2, pw - pw // 2
+
+
+def features_at(stages: list[torch.Tensor], pixels: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Unit-norm feature vectors (P, dim) at integer image pixels (P, 2) xy of one image.
+
+    ALIKED's feature map is the four stages (C, ·, ·) of the padded image, bilinearly upsampled (align_corners) to
+    full resolution and concatenated; this evaluates it only where the descriptor head reads it.
+    """
+    top, _, left, _ = padding(height, width)
+    px, py = pixels[:, 0] + left, pixels[:, 1] + top
+    full_h, full_w = stages[0].shape[-2:]
+    grid = torch.stack([px * (2 / max(full_w - 1, 1)) - 1, py * (2 / max(full_h - 1, 1)) - 1], dim=-1)
+    parts = [stages[0][:, py, px]] + [
+        F.grid_sample(stage[None], grid.view(1, 1, -1, 2).to(stage.dtype), mode="bilinear",
+                      align_corners=True)[0, :, 0] for stage in stages[1:]]
+    return F.normalize(torch.cat(parts, dim=0).t(), dim=1)
+
+
+def bilinear_features(stages: list[torch.Tensor], x: torch.Tensor, y: torch.Tensor, height: int,
+                      width: int) -> torch.Tensor:
+    """Feature vectors (..., dim) at real pixel positions x, y (same shape): bilinear in the unit-norm feature map,
+    zero outside the image (grid_sample's zeros padding)."""
+    x0, y0 = x.floor().reshape(-1), y.floor().reshape(-1)
+    cx = torch.stack([x0, x0 + 1, x0, x0 + 1])  # the four neighbours, (4, P)
+    cy = torch.stack([y0, y0, y0 + 1, y0 + 1])
+    weight = (1 - (x.reshape(-1) - cx).abs()) * (1 - (y.reshape(-1) - cy).abs())
+    weight = weight * ((cx >= 0) & (cx <= width - 1) & (cy >= 0) & (cy <= height - 1))
+    pixels = torch.stack([cx.clamp(0, width - 1), cy.clamp(0, height - 1)], dim=-1).long().reshape(-1, 2)
+    corners = features_at(stages, pixels, height, width).view(4, -1, stages[0].shape[0] * len(stages))
+    return (weight[..., None] * corners).sum(0).view(*x.shape, -1)
+
+
 class SDDH(nn.Module):
     """Sparse deformable descriptor head: per keypoint, a small network on its 3×3 feature patch predicts M sample
     positions; the features there, through a shared 1×1 layer and SELU, are aggregated by one learned C×C matrix per
@@ -88,22 +125,21 @@ class SDDH(nn.Module):
         self.sf_conv = nn.Conv2d(dim, dim, 1, bias=False)
         self.agg_weights = nn.Parameter(torch.zeros(positions, dim, dim))
 
-    def forward(self, features: torch.Tensor, keypoints: torch.Tensor) -> torch.Tensor:
-        """(C,H,W) feature map, (N,2) pixel xy → (N,C) unit descriptors."""
-        c, h, w = features.shape
-        n, positions = len(keypoints), self.agg_weights.shape[0]
-        half = self.kernel_size // 2
+    def forward(self, stages: list[torch.Tensor], keypoints: torch.Tensor, height: int, width: int) -> torch.Tensor:
+        """One image's stages (AlikedNet), (N,2) pixel xy keypoints of the H×W image → (N, dim) unit descriptors."""
+        n, positions, k = len(keypoints), self.agg_weights.shape[0], self.kernel_size
         centre = keypoints.long()
-        r = torch.arange(-half, half + 1, device=features.device)
-        cx = centre[:, 0].clamp(half, w - 1 - half)[:, None] + r  # (N, k)
-        cy = centre[:, 1].clamp(half, h - 1 - half)[:, None] + r
-        patches = features[:, cy[:, :, None], cx[:, None, :]].permute(1, 0, 2, 3)  # (N, C, k, k)
-        offset = self.offset_conv(patches).clamp(-max(h, w) / 4.0, max(h, w) / 4.0).view(n, 2, positions)
+        r = torch.arange(-(k // 2), k // 2 + 1, device=keypoints.device)
+        cx = centre[:, 0].clamp(k // 2, width - 1 - k // 2)[:, None, None] + r[None, None, :]
+        cy = centre[:, 1].clamp(k // 2, height - 1 - k // 2)[:, None, None] + r[None, :, None]
+        pixels = torch.stack(torch.broadcast_tensors(cx, cy), dim=-1).reshape(-1, 2)  # (N·k·k, 2), row-major
+        patches = features_at(stages, pixels, height, width).view(n, k, k, -1).permute(0, 3, 1, 2)
+        limit = max(height, width) / 4.0
+        offset = self.offset_conv(patches).clamp(-limit, limit).view(n, 2, positions)
         x = keypoints[:, 0:1] + offset[:, 0]  # (N, M): the first M channels move x, the next M move y
         y = keypoints[:, 1:2] + offset[:, 1]
-        sampled = F.grid_sample(features[None], pixel_grid(x, y, w, h)[None], mode="bilinear",
-                                padding_mode="zeros", align_corners=False)[0]  # (C, N, M)
-        projected = F.selu(torch.einsum("dc,cnm->nmd", self.sf_conv.weight[:, :, 0, 0], sampled))
+        sampled = bilinear_features(stages, x, y, height, width)  # (N, M, C)
+        projected = F.selu(sampled @ self.sf_conv.weight[:, :, 0, 0].t())
         return F.normalize(torch.einsum("nmc,mcd->nd", projected, self.agg_weights), dim=1)
 
 
@@ -129,8 +165,8 @@ class AlikedConfig:
 
 
 class AlikedNet(nn.Module):
-    """Encoder at 1, 1/2, 1/8, 1/32 resolution (deformable in the last two), each stage projected to dim/4, upsampled
-    and concatenated into a full-resolution feature map; a small head turns it into the score map."""
+    """Encoder at 1, 1/2, 1/8, 1/32 resolution (deformable in the last two), each stage projected to dim/4; their
+    upsampled concatenation is the full-resolution feature map, which a small head turns into the score map."""
 
     def __init__(self, config: AlikedConfig) -> None:
         super().__init__()
@@ -147,21 +183,26 @@ class AlikedNet(nn.Module):
                                         nn.Conv2d(4, 1, 3, padding=1, bias=False))
         self.desc_head = SDDH(dim, config.positions)
 
-    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B,3,H,W) in [0,1] → score map (B,1,H,W) in (0,1), unit-norm feature map (B,dim,H,W)."""
+    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """(B,3,H,W) in [0,1] → score map (B,1,H,W) in (0,1), and the four projected stages of the padded image
+        (B, dim/4, ·, ·) from which features_at reads the feature map.
+
+        The score head's first layer (1×1) is applied to each stage before upsampling, not to the upsampled
+        concatenation: both are linear, so the result is the same, with 8 channels upsampled instead of dim.
+        """
         h, w = image.shape[-2:]
-        ph, pw = (-h) % PAD_TO, (-w) % PAD_TO
-        top, left = ph // 2, pw // 2
-        x = F.pad(image, (left, pw - left, top, ph - top), mode="replicate") if ph or pw else image
+        top, bottom, left, right = padding(h, w)
+        x = F.pad(image, (left, right, top, bottom), mode="replicate") if top + bottom + left + right else image
         x1 = self.block1(x)
         x2 = self.block2(F.avg_pool2d(x1, 2))
         x3 = self.block3(F.avg_pool2d(x2, 4))
         x4 = self.block4(F.avg_pool2d(x3, 4))
+        stages = [F.selu(conv(stage)) for conv, stage in
+                  ((self.conv1, x1), (self.conv2, x2), (self.conv3, x3), (self.conv4, x4))]
+        first = [w.contiguous() for w in self.score_head[0].weight.split(stages[0].shape[1], dim=1)]
         size = x1.shape[-2:]
-        stages = [F.selu(self.conv1(x1))] + [
-            F.interpolate(F.selu(conv(stage)), size=size, mode="bilinear", align_corners=True)
-            for conv, stage in ((self.conv2, x2), (self.conv3, x3), (self.conv4, x4))]
-        features = torch.cat(stages, dim=1)
-        scores = torch.sigmoid(self.score_head(features))
-        features = F.normalize(features, dim=1)
-        return scores[..., top:top + h, left:left + w], features[..., top:top + h, left:left + w]
+        head = F.conv2d(stages[0], first[0]) + sum(
+            F.interpolate(F.conv2d(stage, weight), size=size, mode="bilinear", align_corners=True)
+            for stage, weight in zip(stages[1:], first[1:]))
+        scores = torch.sigmoid(self.score_head[1:](head))
+        return scores[..., top:top + h, left:left + w], stages

@@ -12,7 +12,8 @@ from datasets.errors import InputError
 from frontend import make_extractor
 from frontend import lightglue_wheel
 from frontend.aliked import VARIANTS, soft_argmax_peaks, suppress_non_maxima
-from frontend.aliked_net import AlikedConfig, AlikedNet, DeformConv2d
+from frontend.aliked_net import (AlikedConfig, AlikedNet, DeformConv2d, bilinear_features, features_at,
+                                 pixel_grid)
 from frontend.homography import warp_points
 from frontend.matching import match_features
 from frontend.superpoint import SHIPPED_WEIGHTS
@@ -67,9 +68,24 @@ def test_network_state_dict_has_the_published_names_and_output_shapes():
     assert len(state) == 76 and tuple(state["desc_head.agg_weights"].shape) == (16, 64, 64)
     assert tuple(state["block4.conv2.offset_conv.weight"].shape) == (18, 64, 3, 3)
     assert AlikedConfig.from_state(state) == T16
-    scores, features = AlikedNet(T16).eval()(torch.rand(1, 3, 50, 70))  # padded to 64×96 inside, cropped back
-    assert scores.shape == (1, 1, 50, 70) and features.shape == (1, 64, 50, 70)
-    torch.testing.assert_close(features.norm(dim=1), torch.ones(1, 50, 70))
+    with torch.inference_mode():
+        scores, stages = AlikedNet(T16).eval()(torch.rand(1, 3, 50, 70))  # padded to 64×96 inside, cropped back
+    assert scores.shape == (1, 1, 50, 70) and [tuple(s.shape) for s in stages] == [
+        (1, 16, 64, 96), (1, 16, 32, 48), (1, 16, 8, 12), (1, 16, 2, 3)]
+
+
+def test_features_are_the_upsampled_stages_concatenated_and_sampled_bilinearly():
+    torch.manual_seed(1)
+    stages = [torch.randn(4, 64, 96), torch.randn(4, 32, 48), torch.randn(4, 8, 12), torch.randn(4, 2, 3)]
+    full = torch.cat([stages[0]] + [F.interpolate(s[None], size=(64, 96), mode="bilinear", align_corners=True)[0]
+                                    for s in stages[1:]])
+    dense = F.normalize(full, dim=0)[:, 7:57, 13:83]  # the 50×70 image sits at (13, 7) in its 64×96 padding
+    yy, xx = torch.meshgrid(torch.arange(50), torch.arange(70), indexing="ij")
+    pixels = torch.stack([xx.reshape(-1), yy.reshape(-1)], dim=1)
+    torch.testing.assert_close(features_at(stages, pixels, 50, 70), dense.reshape(16, -1).t(), atol=1e-5, rtol=1e-5)
+    x, y = torch.tensor([[3.25, 68.5, -0.5]]), torch.tensor([[10.75, 0.0, 20.0]])
+    expected = F.grid_sample(dense[None], pixel_grid(x, y, 70, 50)[None], align_corners=False)[0].permute(1, 2, 0)
+    torch.testing.assert_close(bilinear_features(stages, x, y, 50, 70), expected, atol=1e-5, rtol=1e-5)
 
 
 def test_nms_keeps_separated_maxima_and_soft_argmax_centres_a_symmetric_peak():
