@@ -100,7 +100,8 @@ class AlikedOptions(NetworkOptions):
 class AlikedExtractor(NetworkExtractor):
     """Float descriptors (64-d for t16, 128-d for the n variants), keypoints at sub-pixel DKD positions.
 
-    weights: None (the wheel's aliked-t16), a variant name from VARIANTS (the wheel's file), or a weights file.
+    weights: None (the wheel's aliked-t16), a variant name from VARIANTS (the wheel's file, e.g.
+    `slam run --features aliked --feature-weights aliked-n16`), or a weights file.
     """
 
     name = "aliked"
@@ -111,7 +112,7 @@ class AlikedExtractor(NetworkExtractor):
         super().__init__(**options)
         if self.options.nms_radius < 1:
             raise InputError("aliked: nms_radius must be at least 1 (DKD refines within that radius)")
-        weights = DEFAULT_VARIANT if weights is None else weights
+        weights = DEFAULT_VARIANT if weights is None else str(weights)  # the CLI passes a variant name as a Path
         path = wheel_weights("aliked", f"{weights}.pth") if weights in VARIANTS else Path(weights)
         config, state = load_aliked_state(path)
         net = AlikedNet(config)

@@ -2,6 +2,8 @@
 
 The network tests need no wheel; the pretrained ones skip when it (or kornia, for DISK) is not installed.
 """
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -133,7 +135,7 @@ def assert_matches_the_warp(extractor, min_matches):
 @needs_wheel
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_every_wheel_variant_loads_and_matches_a_warped_copy(variant):
-    extractor = make_extractor("aliked", weights=variant, top_k=500)
+    extractor = make_extractor("aliked", weights=Path(variant), top_k=500)  # as `--feature-weights` passes it
     assert extractor.descriptor_dim == (64 if variant == "aliked-t16" else 128)
     assert_matches_the_warp(extractor, 30)  # random weights, or a wrong layer, match next to nothing
 
