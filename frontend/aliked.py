@@ -91,10 +91,13 @@ def load_aliked_state(path: Path) -> tuple[AlikedConfig, dict[str, torch.Tensor]
 
 @dataclass(frozen=True)
 class AlikedOptions(NetworkOptions):
-    """Scores are ALIKED's sigmoid score map: 0.2 and NMS radius 2 are its published defaults."""
+    """Scores are ALIKED's sigmoid score map: 0.2 and NMS radius 2 are its published defaults. Frames are
+    contrast-stretched first: trained on photographs, ALIKED finds 13-40 keypoints on a CLEAR-IR frame of a dark room
+    (std ~7 grey levels), 340-360 on the same frame stretched."""
 
     detection_threshold: float = 0.2
     nms_radius: int = 2
+    stretch_percentiles: tuple[float, float] | None = (1.0, 99.0)
 
 
 class AlikedExtractor(NetworkExtractor):

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar, Sequence
 
+import cv2
 import numpy as np
 
 from datasets.errors import InputError
@@ -48,6 +49,16 @@ def check_grey_image(image: np.ndarray) -> np.ndarray:
         desc = f"{image.dtype} array of shape {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
         raise ValueError(f"expected a grey H×W uint8 image, got a {desc}")
     return image
+
+
+def stretch_contrast(image: np.ndarray, percentiles: tuple[float, float]) -> np.ndarray:
+    """`image` with its `percentiles` (low, high) mapped to 0 and 255 (unchanged when it is flat): denoised IR from a
+    dark room carries its structure in a few grey levels (std ~7), which detectors tuned on full-contrast images miss."""
+    lo, hi = np.percentile(image, percentiles)
+    if hi - lo < 1:
+        return image
+    lut = np.clip((np.arange(256, dtype=np.float32) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+    return cv2.LUT(image, lut)
 
 
 class Extractor(abc.ABC):

@@ -24,10 +24,12 @@ DESCRIPTOR_DIM = 128
 
 @dataclass(frozen=True)
 class DiskOptions(NetworkOptions):
-    """DISK's published defaults: NMS window 5 (radius 2), logits above 0."""
+    """DISK's published defaults: NMS window 5 (radius 2), logits above 0; frames contrast-stretched first, as for
+    ALIKED (frontend.aliked.AlikedOptions)."""
 
     detection_threshold: float = 0.0
     nms_radius: int = 2
+    stretch_percentiles: tuple[float, float] | None = (1.0, 99.0)
     max_batch: int = 4
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from datasets.errors import InputError
-from frontend.base import Extractor, ExtractorOptions
+from frontend.base import Extractor, ExtractorOptions, stretch_contrast
 from frontend.features import Features
 
 
@@ -26,10 +26,17 @@ def resolve_device(owner: str, name: str) -> torch.device:
 
 @dataclass(frozen=True)
 class NetworkOptions(ExtractorOptions):
-    """device: where the network runs; max_batch: same-sized images run together, at most this many at once."""
+    """device: where the network runs; max_batch: same-sized images run together, at most this many at once;
+    stretch_percentiles: (low, high) grey-level percentiles stretched to 0-255 before the network (None: as given)."""
 
     device: str = "cpu"
     max_batch: int = 8
+    stretch_percentiles: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        p = self.stretch_percentiles
+        if p is not None and not (len(p) == 2 and 0 <= p[0] < p[1] <= 100):
+            raise InputError(f"stretch_percentiles must be (low, high) with 0 <= low < high <= 100, got {p!r}")
 
 
 class NetworkExtractor(Extractor):
@@ -52,7 +59,9 @@ class NetworkExtractor(Extractor):
         return results  # type: ignore[return-value]
 
     def _batch(self, images: list[np.ndarray]) -> torch.Tensor:
-        """(B,1,H,W) float32 in [0,1] on the network's device."""
+        """(B,1,H,W) float32 in [0,1] on the network's device, contrast-stretched if the options say so."""
+        if self.options.stretch_percentiles is not None:
+            images = [stretch_contrast(im, self.options.stretch_percentiles) for im in images]
         return torch.from_numpy(np.stack(images)[:, None]).to(self.device, torch.float32) / 255.0
 
     @abc.abstractmethod

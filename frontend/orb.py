@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from datasets.errors import InputError
-from frontend.base import Extractor, ExtractorOptions
+from frontend.base import Extractor, ExtractorOptions, stretch_contrast
 from frontend.features import Features
 
 
@@ -59,7 +59,8 @@ class OrbExtractor(Extractor):
         # decide on what survives border, threshold and suppression: FAST's raw count overstates a frame whose
         # corners cluster (a lit office after clear-ir: 370-690 raw corners, 60-130 survive)
         if self.options.top_k and len(xy) < self.options.top_k // 2:
-            xy, scores, descriptors = self._detect(self._orb_low, self._stretched(image))
+            stretched = stretch_contrast(image, self.options.stretch_percentiles)
+            xy, scores, descriptors = self._detect(self._orb_low, stretched)
         if not len(xy):
             return Features.empty(32, True, (w, h))
         order = np.argsort(-scores, kind="stable")
@@ -78,14 +79,6 @@ class OrbExtractor(Extractor):
         keep = self._border_mask(xy, (w, h)) & (scores > self.options.detection_threshold)
         keep &= self._radius_maxima(xy, scores, (w, h))
         return xy[keep], scores[keep], descriptors[keep]
-
-    def _stretched(self, image: np.ndarray) -> np.ndarray:
-        """`image` with its stretch percentiles mapped to 0 and 255 (unchanged when it is flat)."""
-        lo, hi = np.percentile(image, self.options.stretch_percentiles)
-        if hi - lo < 1:
-            return image
-        lut = np.clip((np.arange(256, dtype=np.float32) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
-        return cv2.LUT(image, lut)
 
     def _radius_maxima(self, xy: np.ndarray, scores: np.ndarray, size: tuple[int, int]) -> np.ndarray:
         """True for keypoints whose score is the maximum within the NMS window (max-filter on a sparse score map)."""
