@@ -16,6 +16,7 @@ from frontend import lightglue_wheel
 from frontend.aliked import VARIANTS, soft_argmax_peaks, suppress_non_maxima
 from frontend.aliked_net import (AlikedConfig, AlikedNet, DeformConv2d, bilinear_features, features_at,
                                  pixel_grid)
+from frontend.base import grey_percentiles, stretch_contrast
 from frontend.homography import warp_points
 from frontend.matching import match_features
 from frontend.superpoint import SHIPPED_WEIGHTS
@@ -152,6 +153,20 @@ def test_aliked_finds_the_checkerboard_corners_and_keeps_the_features_contract()
     inner = np.array([c for c in corners if cv2.pointPolygonTest(hull, (float(c[0]), float(c[1])), True) > 3])
     nearest = np.linalg.norm(inner[:, None] - f.keypoints[None], axis=2).min(1)
     assert len(inner) >= 9 and np.mean(nearest < 3) >= 0.5  # measured 5 of 9: it favours one junction parity
+
+
+def test_grey_percentiles_equal_numpys_and_the_stretch_spans_the_range():
+    rng = np.random.default_rng(0)
+    for shape in ((240, 320), (3, 5), (1, 1)):
+        for _ in range(20):
+            image = rng.normal(rng.uniform(0, 255), rng.uniform(0.1, 60), shape).clip(0, 255).astype(np.uint8)
+            p = tuple(np.sort(rng.uniform(0, 100, 2)))
+            np.testing.assert_allclose(grey_percentiles(image, p), np.percentile(image, p), atol=1e-9)
+    dim = rng.normal(118, 7, (240, 320)).clip(0, 255).astype(np.uint8)
+    stretched = stretch_contrast(dim, (1, 99))
+    assert np.percentile(stretched, 1) <= 2 and np.percentile(stretched, 99) >= 253
+    flat = np.full((8, 8), 90, np.uint8)
+    assert stretch_contrast(flat, (1, 99)) is flat
 
 
 @needs_wheel
