@@ -35,7 +35,8 @@ def deform_conv2d(x: torch.Tensor, offset: torch.Tensor, weight: torch.Tensor) -
     cols = torch.arange(w, dtype=x.dtype, device=x.device).view(1, 1, 1, 1, w)
     y = rows + r.view(1, k, 1, 1, 1) + offset[:, :, :, 0]  # (b, ki, kj, h, w)
     x_ = cols + r.view(1, 1, k, 1, 1) + offset[:, :, :, 1]
-    grid = pixel_grid(x_, y, w, h).permute(0, 3, 1, 4, 2, 5).reshape(b, h * k, w * k, 2)  # row h·k+ki, col w·k+kj
+    # output pixel (i, j)'s tap (ki, kj) goes to row i·k + ki, column j·k + kj
+    grid = pixel_grid(x_, y, w, h).permute(0, 3, 1, 4, 2, 5).reshape(b, h * k, w * k, 2)
     sampled = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
     return F.conv2d(sampled, weight, stride=k)
 
