@@ -63,7 +63,7 @@ def grey_percentiles(image: np.ndarray, percentiles: tuple[float, float]) -> np.
 
 def stretch_contrast(image: np.ndarray, percentiles: tuple[float, float]) -> np.ndarray:
     """`image` with its `percentiles` (low, high) mapped to 0 and 255 (unchanged when it is flat): denoised IR from a
-    dark room carries its structure in a few grey levels (std ~7), which detectors tuned on full-contrast images miss."""
+    dark room carries its structure in a few grey levels (std ~7), which detectors made for full contrast miss."""
     lo, hi = grey_percentiles(image, percentiles)
     if hi - lo < 1:
         return image
