@@ -48,7 +48,7 @@ def main() -> None:
     print(f"frame: {source}, {w}×{h}")
     for variant in VARIANTS:
         reference = ALIKED(model_name=variant, detection_threshold=0.2, nms_radius=2).eval()
-        ours = AlikedExtractor(weights=variant, top_k=0, border=0)
+        ours = AlikedExtractor(weights=variant, top_k=0, border=0, stretch_percentiles=None)  # as the original
         with torch.inference_mode():
             ref_features, ref_scores = reference.extract_dense_map(x)
             scores, stages = ours.net(x)

@@ -82,34 +82,56 @@ def padding(height: int, width: int) -> tuple[int, int, int, int]:
     return ph // 2, ph - ph // 2, pw // 2, pw - pw // 2
 
 
-def features_at(stages: list[torch.Tensor], pixels: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """Unit-norm feature vectors (P, dim) at integer image pixels (P, 2) xy of one image.
+def bilinear_rows(x: torch.Tensor, y: torch.Tensor, width: int, height: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """For real positions x, y (P,) on a width×height grid: the row-major indices (P, 4) of their four neighbours
+    and bilinear weights (P, 4), zero for a neighbour outside the grid (grid_sample's zeros padding)."""
+    x0, y0 = x.floor()[:, None], y.floor()[:, None]
+    cx = torch.cat([x0, x0 + 1, x0, x0 + 1], dim=1)
+    cy = torch.cat([y0, y0, y0 + 1, y0 + 1], dim=1)
+    weight = (1 - (x[:, None] - cx).abs()) * (1 - (y[:, None] - cy).abs())
+    weight = weight * ((cx >= 0) & (cx <= width - 1) & (cy >= 0) & (cy <= height - 1))
+    return (cy.clamp(0, height - 1) * width + cx.clamp(0, width - 1)).long(), weight
+
+
+def weighted_rows(table: torch.Tensor, rows: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """(P, C): each position's rows of `table` (R, C) summed with their weights, in one pass (no gathered copy)."""
+    return F.embedding_bag(rows, table, per_sample_weights=weight.to(table.dtype), mode="sum")
+
+
+def distinct_features(stages: list[torch.Tensor], pixels: torch.Tensor, height: int,
+                      width: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Unit-norm feature vectors at integer image pixels (P, 2) xy of one image, once per distinct pixel (a
+    keypoint's samples share most of their pixels with its neighbours'): (features (D, dim), index (P,) into them).
 
     ALIKED's feature map is the four stages (C, ·, ·) of the padded image, bilinearly upsampled (align_corners) to
     full resolution and concatenated; this evaluates it only where the descriptor head reads it.
     """
+    distinct, index = torch.unique(pixels[:, 1] * width + pixels[:, 0], return_inverse=True)
     top, _, left, _ = padding(height, width)
-    px, py = pixels[:, 0] + left, pixels[:, 1] + top
+    px, py = (distinct % width + left).to(stages[0].dtype), (distinct // width + top).to(stages[0].dtype)
     full_h, full_w = stages[0].shape[-2:]
     grid = torch.stack([px * (2 / max(full_w - 1, 1)) - 1, py * (2 / max(full_h - 1, 1)) - 1], dim=-1)
-    parts = [stages[0][:, py, px]] + [
-        F.grid_sample(stage[None], grid.view(1, 1, -1, 2).to(stage.dtype), mode="bilinear",
-                      align_corners=True)[0, :, 0] for stage in stages[1:]]
-    return F.normalize(torch.cat(parts, dim=0).t(), dim=1)
+    parts = [stages[0].permute(1, 2, 0)[py.long(), px.long()]] + [
+        F.grid_sample(stage[None], grid.view(1, 1, -1, 2), mode="bilinear", align_corners=True)[0, :, 0].t()
+        for stage in stages[1:]]
+    features = torch.cat(parts, dim=1)
+    return features * torch.rsqrt((features * features).sum(1, keepdim=True).clamp_min(1e-24)), index
+
+
+def features_at(stages: list[torch.Tensor], pixels: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Unit-norm feature vectors (P, dim) at integer image pixels (P, 2) xy of one image."""
+    features, index = distinct_features(stages, pixels, height, width)
+    return features[index]
 
 
 def bilinear_features(stages: list[torch.Tensor], x: torch.Tensor, y: torch.Tensor, height: int,
                       width: int) -> torch.Tensor:
     """Feature vectors (..., dim) at real pixel positions x, y (same shape): bilinear in the unit-norm feature map,
     zero outside the image (grid_sample's zeros padding)."""
-    x0, y0 = x.floor().reshape(-1), y.floor().reshape(-1)
-    cx = torch.stack([x0, x0 + 1, x0, x0 + 1])  # the four neighbours, (4, P)
-    cy = torch.stack([y0, y0, y0 + 1, y0 + 1])
-    weight = (1 - (x.reshape(-1) - cx).abs()) * (1 - (y.reshape(-1) - cy).abs())
-    weight = weight * ((cx >= 0) & (cx <= width - 1) & (cy >= 0) & (cy <= height - 1))
-    pixels = torch.stack([cx.clamp(0, width - 1), cy.clamp(0, height - 1)], dim=-1).long().reshape(-1, 2)
-    corners = features_at(stages, pixels, height, width).view(4, -1, stages[0].shape[0] * len(stages))
-    return (weight[..., None] * corners).sum(0).view(*x.shape, -1)
+    rows, weight = bilinear_rows(x.reshape(-1), y.reshape(-1), width, height)
+    pixels = torch.stack([rows % width, rows // width], dim=-1).reshape(-1, 2)
+    features, index = distinct_features(stages, pixels, height, width)
+    return weighted_rows(features, index.view(-1, 4), weight).view(*x.shape, -1)
 
 
 class SDDH(nn.Module):
@@ -140,8 +162,8 @@ class SDDH(nn.Module):
         x = keypoints[:, 0:1] + offset[:, 0]  # (N, M): the first M channels move x, the next M move y
         y = keypoints[:, 1:2] + offset[:, 1]
         sampled = bilinear_features(stages, x, y, height, width)  # (N, M, C)
-        projected = F.selu(sampled @ self.sf_conv.weight[:, :, 0, 0].t())
-        return F.normalize(torch.einsum("nmc,mcd->nd", projected, self.agg_weights), dim=1)
+        projected = F.selu(sampled @ self.sf_conv.weight[:, :, 0, 0].t())  # (N, M, C)
+        return F.normalize(projected.reshape(n, -1) @ self.agg_weights.reshape(-1, self.agg_weights.shape[-1]), dim=1)
 
 
 @dataclass(frozen=True)
