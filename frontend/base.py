@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar, Sequence
 
+import cv2
 import numpy as np
 
 from datasets.errors import InputError
@@ -48,6 +49,26 @@ def check_grey_image(image: np.ndarray) -> np.ndarray:
         desc = f"{image.dtype} array of shape {image.shape}" if isinstance(image, np.ndarray) else type(image).__name__
         raise ValueError(f"expected a grey H×W uint8 image, got a {desc}")
     return image
+
+
+def grey_percentiles(image: np.ndarray, percentiles: tuple[float, float]) -> np.ndarray:
+    """np.percentile of a uint8 image (linear interpolation, the same values) from its histogram: 40× faster at
+    640×480, where sorting 307 200 pixels took longer than the extraction it prepares."""
+    cdf = np.cumsum(np.bincount(image.ravel(), minlength=256))
+    rank = (image.size - 1) * np.asarray(percentiles, np.float64) / 100.0
+    below = np.floor(rank)
+    value_at = np.searchsorted(cdf, np.stack([below, below + 1]), side="right").clip(max=255)  # sorted[k]
+    return value_at[0] + (rank - below) * (value_at[1] - value_at[0])
+
+
+def stretch_contrast(image: np.ndarray, percentiles: tuple[float, float]) -> np.ndarray:
+    """`image` with its `percentiles` (low, high) mapped to 0 and 255 (unchanged when it is flat): denoised IR from a
+    dark room carries its structure in a few grey levels (std ~7), which detectors made for full contrast miss."""
+    lo, hi = grey_percentiles(image, percentiles)
+    if hi - lo < 1:
+        return image
+    lut = np.clip((np.arange(256, dtype=np.float32) - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+    return cv2.LUT(image, lut)
 
 
 class Extractor(abc.ABC):

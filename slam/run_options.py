@@ -10,7 +10,7 @@ from pathlib import Path
 from datasets.errors import InputError
 from slam.frontends import FRONTENDS
 
-FEATURES = ("orb", "superpoint", "xfeat")
+FEATURES = ("orb", "superpoint", "xfeat", "aliked", "disk")
 MODES = ("auto", "mono", "rgbd")
 
 
