@@ -34,11 +34,11 @@ from denoise.evaluation import (DOT_RESIDUAL_THRESHOLD, MARKER_CORNER_TOLERANCE_
                                 make_marker_detector, measure_latency, psnr, score_image, ssim)
 from denoise.onnx_runtime import BACKENDS, OnnxModel
 from denoise.registry import make_denoiser
-from denoise.weights import LEARNED_METHODS, default_weights_path
+from denoise.weights import MODELS, default_weights_path
 from slam.cli import name_file_pairs, option_words
 from viz.report_format import fmt, json_safe, table
 
-METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir-paper", "clear-ir", "zero-dce")
+METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "zero-dce")
 LIGHTS = ("well-lit", "ll", "ell")
 FLAT = "flat grey"  # reference row: the mean of the target everywhere, what an output unrelated to it fits to
 LATENCY_SIZE = (640, 480)
@@ -221,7 +221,7 @@ def sim_folder_source(folders: list[Path], frames: int) -> EvalSource:
 # ---------------------------------------------------------------------------------------------- the methods
 def parse_weights(items: list[str]) -> dict[str, Path]:
     return {name: Path(path) for _, name, path in
-            name_file_pairs(items, "--weights", list(LEARNED_METHODS), "clear-ir=runs/clear-ir/weights.pt")}
+            name_file_pairs(items, "--weights", list(MODELS), "clear-ir=runs/clear-ir/weights.pt")}
 
 
 def build_methods(names: list[str], weights: dict[str, Path], backend: str) -> tuple[dict[str, Denoiser],
@@ -235,7 +235,7 @@ def build_methods(names: list[str], weights: dict[str, Path], backend: str) -> t
         raise InputError(f"--weights given for {', '.join(not_chosen)}, which --methods leaves out")
     methods, skipped, used = {}, {}, {}
     for name in dict.fromkeys(names):
-        if name in LEARNED_METHODS:
+        if name in MODELS:
             path = weights.get(name, default_weights_path(name))
             if name not in weights and not path.is_file():
                 skipped[name] = (f"no weights file at {path} (train with `slam train-denoiser --model {name}`, "

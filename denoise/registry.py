@@ -10,10 +10,10 @@ from denoise.base import Denoiser, Identity, TorchDenoiser
 from denoise.classical import Clahe, IRClassical, Retinex
 from denoise.fusion import DotFusion
 from denoise.onnx_runtime import inference_model
-from denoise.weights import LEARNED_METHODS, PAPER_CLEAR_IR, default_weights_path, load_weights
+from denoise.weights import MODELS, default_weights_path, load_weights
 from denoise.zero_dce import ZeroDCEGrey
 
-DENOISERS = ("clear-ir", PAPER_CLEAR_IR, "unet", "clahe", "retinex", "ir-classical", "ir-fusion", "zero-dce", "raw")
+DENOISERS = ("clear-ir", "unet", "clahe", "retinex", "ir-classical", "ir-fusion", "zero-dce", "raw")
 _CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "ir-fusion": DotFusion,
               "raw": Identity}
 
@@ -27,7 +27,7 @@ def make_denoiser(name: str, weights: str | Path | None = None, device: str = "c
         if weights is not None:
             raise InputError(f"--weights: {name} is not a learned method and takes no weights")
         return _CLASSICAL[name]()
-    if name not in LEARNED_METHODS:
+    if name not in MODELS:
         raise InputError(f"unknown denoiser {name!r}; choose from {', '.join(DENOISERS)}")
     try:
         torch.device(device)
@@ -35,10 +35,7 @@ def make_denoiser(name: str, weights: str | Path | None = None, device: str = "c
         raise InputError(f"--device {device}: not a torch device (cpu, cuda, cuda:1, ...)") from None
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise InputError(f"--device {device}: CUDA is not available on this machine")
-    path = weights if weights is not None else default_weights_path(name)
-    model = load_weights(path, "clear-ir" if name == PAPER_CLEAR_IR else name)
-    if name == PAPER_CLEAR_IR and model.config.prior:
-        raise InputError(f"{path}: a clear-ir with a classical prior, not the paper's network ({PAPER_CLEAR_IR})")
+    model = load_weights(weights if weights is not None else default_weights_path(name), name)
     if name == "zero-dce":
         return TorchDenoiser(name, inference_model(ZeroDCEGrey(model), name, 3, device, backend), device,
                              input_stream="color")

@@ -81,8 +81,8 @@ class TrainConfig:
     # frames with ground-truth poses; validation stays the plain loss, comparable across runs)
     input_frames: int | None = None  # clear-ir/unet: frames the network sees (UNetConfig.input_frames); None: those
     # of init_weights, else 1. More than init_weights takes: its first convolution widened (weights.with_input_frames)
-    prior: bool | None = None  # clear-ir: predict a residual on the classical reconstruction (ClearIRConfig.prior);
-    # None: on for clear-ir. Off trains the paper's network
+    prior: bool = False  # clear-ir: predict a residual on the classical reconstruction (ClearIRConfig.prior), a
+    # candidate measured in docs/denoiser-dark.md and not shipped; off trains the paper's network
     pair_target: str | None = None  # clear-ir/unet on recordings in the emitter on/off mode (datasets.onoff_pairs):
     pair_input: str | None = None  # off|color and dark|lit|both; None: the off frames, both inputs
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -277,7 +277,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
     net = (load_weights(config.init_weights, config.model) if config.init_weights and not config.resume
            else build_model(config.model))
     frames = 1
-    prior = config.model == "clear-ir" and config.prior is not False
+    prior = config.model == "clear-ir" and config.prior
     if paired:
         if getattr(net.config, "prior", False) and not prior:
             raise InputError(f"--prior none: {config.init_weights} has a classical prior")

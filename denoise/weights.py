@@ -25,8 +25,6 @@ MODELS: dict[str, tuple[type[nn.Module], type]] = {
     "unet": (UNet, UNetConfig),
     "zero-dce": (DCENet, DCENetConfig),
 }
-PAPER_CLEAR_IR = "clear-ir-paper"  # the paper's one-frame, IR-only CLEAR-IR (no prior): a clear-ir file of its own
-LEARNED_METHODS = (*MODELS, PAPER_CLEAR_IR)  # the denoisers that load a weights file
 
 
 def default_weights_path(name: str) -> Path:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The shipped clear-ir recipe of recipes/denoise_finetune.sh (a residual on the classical prior, started from the
-# paper's weights clear-ir-paper.pt, half-size frames, exposure mean 0.35) on GPUs, in at most 10 minutes:
+# The half-size fine-tune of recipes/denoise_finetune.sh (started from the shipped clear-ir.pt, half-size frames,
+# exposure mean 0.35; add --prior classical for the prior candidate) on GPUs, in at most 10 minutes:
 # every frame of the data instead of every third, 8 crops a frame instead of 2, batches of 16 instead of 4 (lr
 # scaled by the square root of the batch, as for Adam: Malladi et al. 2022), 12 scheduled epochs instead of 3. A
 # checkpoint is written after every epoch; the invocation ends before an epoch that would end past 9.5 minutes
@@ -39,6 +39,6 @@ launch=("$python" -m slam.cli)
 [ "$gpus" -gt 1 ] && launch=("$python" -m torch.distributed.run --standalone --nproc_per_node "$gpus" -m slam.cli)
 resume=$([ -f "$out/checkpoint.pt" ] && echo --resume || true)
 "${launch[@]}" train-denoiser "$data"/*/ --model clear-ir --every 1 --patience 3 --seed 0 --lr 6e-4 \
-    --exposure-mean 0.35 --image-scale 0.5 --init-weights denoise/weights/clear-ir-paper.pt "${sizes[@]}" "$@" \
+    --exposure-mean 0.35 --image-scale 0.5 --init-weights denoise/weights/clear-ir.pt "${sizes[@]}" "$@" \
     --out "$out" $resume
 sha256sum "$out/clear-ir.pt"

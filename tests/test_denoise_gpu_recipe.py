@@ -43,11 +43,11 @@ def test_gpu_recipe_trains_the_shipped_recipe_on_the_cpu_and_resumes(data, tmp_p
     assert record["epochs_run"] == 1 and record["world_size"] == 1 and (out / "checkpoint.pt").is_file()
     command = record["command"]
     for flag in ("--device cpu", "--image-scale 0.5", "--exposure-mean 0.35", "--model clear-ir",
-                 "--init-weights denoise/weights/clear-ir-paper.pt"):
+                 "--init-weights denoise/weights/clear-ir.pt"):
         assert flag in command
     assert record["sha256"] in first.stdout  # the recipe prints the weights' sha256
     assert make_denoiser("clear-ir", out / "clear-ir.pt").name == "clear-ir"
-    assert load_weights(out / "clear-ir.pt", "clear-ir").config.prior  # the shipped design: the classical prior
+    assert not load_weights(out / "clear-ir.pt", "clear-ir").config.prior  # the shipped design: the paper's network
     again = run_recipe(data, tmp_path / "runs", "--epochs", "2")
     assert again.returncode == 0, again.stderr[-3000:]
     record = json.loads((out / "clear-ir.json").read_text())

@@ -239,7 +239,7 @@ def test_simulated_alternating_bag_pairs_and_training(alternating_bags, tmp_path
     train_command.configure(parser)
     args = parser.parse_args([str(north), "--val", str(south), "--out", str(tmp_path / "run"), "--epochs", "1",
                               "--crop", "32", "--batch-size", "2", "--crops-per-frame", "1", "--image-scale", "0.5",
-                              "--init-weights", str(ROOT / "denoise" / "weights" / "clear-ir-paper.pt")])
+                              "--init-weights", str(ROOT / "denoise" / "weights" / "clear-ir.pt")])
     assert train_command.run(args) == 0
     record = json.loads((tmp_path / "run" / "clear-ir.json").read_text())
     assert record["epochs_run"] == 1 and record["train_sequences"] == ["north"]

@@ -1,5 +1,7 @@
 """CLEAR-IR's classical prior (denoise.prior, ClearIRConfig.prior): the torch reconstruction against the numpy one,
-a network that outputs its prior before training, the capped exposure gain, and the paper's network by its name."""
+a network that outputs its prior before training, the capped exposure gain, and weights files with and without it."""
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -10,7 +12,7 @@ from denoise.evaluation import fit_gain_offset, ssim
 from denoise.exposure import exposure_gain
 from denoise.onnx_runtime import OnnxModel, onnxruntime_available
 from denoise.prior import ClassicalPrior
-from denoise.registry import PAPER_CLEAR_IR, make_denoiser
+from denoise.registry import make_denoiser
 from denoise.synthetic import dotted_example
 from denoise.train import TrainConfig, train
 from denoise.weights import build_model, load_weights, save_weights, with_prior
@@ -82,15 +84,17 @@ def test_the_capped_gain_clips_at_most_the_quantile_it_names():
     assert np.mean(dim * capped > 255.0 + 1e-6) <= 0.005
 
 
-def test_the_paper_network_stays_available_by_its_name(tmp_path):
-    paper = make_denoiser(PAPER_CLEAR_IR, backend="torch")
-    assert not paper.model.config.prior and paper.name == PAPER_CLEAR_IR
+def test_the_shipped_clear_ir_is_the_papers_network_and_a_prior_file_loads_with_its_exposure(tmp_path):
     shipped = make_denoiser("clear-ir", backend="torch")
-    assert shipped.model.config.prior and shipped.exposure_clip is not None
+    assert not shipped.model.config.prior and shipped.exposure_clip is None
     residual = tmp_path / "prior.pt"
-    save_weights(residual, "clear-ir", with_prior(build_model("clear-ir"), 1.0))
-    with pytest.raises(InputError, match="not the paper's network"):
-        make_denoiser(PAPER_CLEAR_IR, residual)
+    model = with_prior(build_model("clear-ir"), 0.5)
+    model.config = dataclasses.replace(model.config, exposure_mean=0.35, exposure_clip=99.5)
+    save_weights(residual, "clear-ir", model)
+    loaded = make_denoiser("clear-ir", residual, backend="torch")
+    assert loaded.model.config.prior and loaded.model.config.prior_scale == 0.5 and loaded.exposure_clip == 99.5
+    ir, _ = dotted_example(48, 64, "dark", seed=0)
+    assert loaded(ir).std() > 2.0  # the untrained residual network answers with its prior, not flat grey
 
 
 def test_training_refuses_a_prior_it_cannot_use(tmp_path):
@@ -102,6 +106,6 @@ def test_training_refuses_a_prior_it_cannot_use(tmp_path):
         train(TrainConfig(model="unet", prior=True, **base), train_seqs, val_seqs)
     with pytest.raises(InputError, match="--prior none"):
         train(TrainConfig(model="clear-ir", prior=False, init_weights=str(residual), **base), train_seqs, val_seqs)
-    result = train(TrainConfig(model="clear-ir", **base), train_seqs, val_seqs)
+    result = train(TrainConfig(model="clear-ir", prior=True, **base), train_seqs, val_seqs)
     trained = load_weights(result.weights, "clear-ir")
     assert trained.config.prior and trained.config.exposure_clip == 99.5

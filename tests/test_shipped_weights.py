@@ -8,22 +8,22 @@ import pytest
 
 from datasets.errors import InputError
 from denoise.registry import make_denoiser
-from denoise.weights import LEARNED_METHODS, PAPER_CLEAR_IR, WEIGHTS_DIR, default_weights_path
+from denoise.weights import MODELS, WEIGHTS_DIR, default_weights_path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_every_learned_denoiser_ships_weights():
-    assert {p.stem for p in WEIGHTS_DIR.glob("*.pt")} == set(LEARNED_METHODS)
-    assert {p.stem for p in WEIGHTS_DIR.glob("*.json")} == set(LEARNED_METHODS)
+    assert {p.stem for p in WEIGHTS_DIR.glob("*.pt")} == set(MODELS)
+    assert {p.stem for p in WEIGHTS_DIR.glob("*.json")} == set(MODELS)
 
 
-@pytest.mark.parametrize("name", list(LEARNED_METHODS))
+@pytest.mark.parametrize("name", list(MODELS))
 def test_shipped_denoiser_matches_its_record_and_runs(name, tmp_path):
     path = default_weights_path(name)
     record = json.loads(path.with_suffix(".json").read_text())
     assert hashlib.sha256(path.read_bytes()).hexdigest() == record["sha256"]
-    assert record["model"] == ("clear-ir" if name == PAPER_CLEAR_IR else name) and record["weights"] == path.name
+    assert record["model"] == name and record["weights"] == path.name
     assert '"/' not in path.with_suffix(".json").read_text()  # no absolute paths of the machine that made it
     assert record["seed"] == 0 and "slam train-denoiser" in record["command"]
     assert not set(record["train_sequences"]) & set(record["val_sequences"])

@@ -112,11 +112,11 @@ class Settings:
 
 def parse_weights(items: list[str]) -> dict[str, str]:
     """--weights MODEL=FILE ... → {model: file}, each model learned and each file present."""
-    from denoise.weights import LEARNED_METHODS
+    from denoise.weights import MODELS
     from slam.cli import name_file_pairs
 
     out = {}
-    for item, model, file in name_file_pairs(items, "--weights", list(LEARNED_METHODS), "clear-ir=runs/ft/clear-ir.pt"):
+    for item, model, file in name_file_pairs(items, "--weights", list(MODELS), "clear-ir=runs/ft/clear-ir.pt"):
         if not Path(file).is_file():
             raise InputError(f"--weights {item}: {file} not found")
         out[model] = file
@@ -316,12 +316,12 @@ def build_denoisers(frontends: list[str], weights: dict[str, str] | None = None
     """Each frontend's preprocessing, built once (learned ones from `weights` where it names them, else the shipped
     file); frontends that cannot run map to the reason instead."""
     from denoise.registry import make_denoiser
-    from denoise.weights import LEARNED_METHODS, default_weights_path
+    from denoise.weights import MODELS, default_weights_path
 
     built, skipped = {}, {}
     for f in dict.fromkeys(frontends):
         name = frontend_choice(f).denoiser
-        path = Path((weights or {}).get(name) or default_weights_path(name)) if name in LEARNED_METHODS else None
+        path = Path((weights or {}).get(name) or default_weights_path(name)) if name in MODELS else None
         if path is not None and not path.is_file():
             skipped[f] = f"no weights: {path} not found (train with `slam train-denoiser --model {name}`)"
             continue
