@@ -20,6 +20,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from datasets.provenance import portable_command, portable_values
 from datasets.atomic import atomic_path, atomic_write_text
 from datasets.errors import InputError
 from frontend.homography import HomographyConfig, sample_homography, valid_mask, warp_images, warp_points
@@ -344,7 +345,7 @@ def train(config: TrainConfig, out_dir: str | Path, *, labelled: Sequence[Labell
     metadata = weights.with_suffix(".pth.json")
     record = {
         "weights": weights.name, "sha256": file_sha256(weights), "layout": "superpoint_v1", "stage": config.stage,
-        "steps": config.steps, "seed": config.seed, "config": dataclasses.asdict(config), "command": command,
+        "steps": config.steps, "seed": config.seed, "config": portable_values(dataclasses.asdict(config)), "command": portable_command(command),
         "init": None if init is None else {"path": str(init), "sha256": file_sha256(Path(init))},
         "final_loss": final_loss, "torch": torch.__version__,
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

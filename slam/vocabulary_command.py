@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from datasets.atomic import atomic_write_text
 from datasets.errors import InputError
+from datasets.provenance import portable_command
 from datasets.training_inputs import check_training_scene, resolve_input
 from slam.cli import option_words
 from slam.frontends import FRONTENDS, frame_image
@@ -64,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or VOCABULARY_DIR / f"{args.features}.npz"
     vocabulary.save(out)
     command = ["slam", "build-vocabulary", *map(str, args.inputs), *option_words(args, skip=("inputs",))]
-    record = {"command": shlex.join(command), "seed": args.seed, "k": args.k,
+    record = {"command": portable_command(shlex.join(command)), "seed": args.seed, "k": args.k,
               "features": args.features, "frontend": args.frontend, "images": len(descriptors),
               "inputs": [i.name for i in items]}
     atomic_write_text(out.with_suffix(".json"), json.dumps(record, indent=2) + "\n")
