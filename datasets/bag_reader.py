@@ -24,7 +24,7 @@ from datasets.bag_metadata import EmitterMetadata
 from datasets.bag_rig import RigReader
 from datasets.bag_summary import RecordingSummary, summarise
 from datasets.bag_sync import Pending, Synchroniser
-from datasets.camera import Camera
+from datasets.calibration import Calibration
 from datasets.errors import InputError
 from datasets.frame import Frame
 from datasets.image_msgs import ImageMsg, header_stamp_ns, image_array, parse_image
@@ -62,12 +62,14 @@ class Recording(RigReader):
 
     def __init__(self, path: str | Path, ir_topic: str | None = None, depth_topic: str | None = None,
                  color_topic: str | None = None, sync_tolerance: float = DEFAULT_SYNC_TOLERANCE,
-                 ir1_camera: Camera | None = None):
+                 calibration: Calibration | None = None):
         from rosbags.highlevel import AnyReader
 
         self.path = Path(path)
-        self._ir1_camera = ir1_camera
-        self.ir1_calibration = "bag"  # where IR1's intrinsics came from: "bag", "given" or "given, replacing the bag's"
+        self._calibration = calibration
+        # where IR1's intrinsics (and the colour camera's with its extrinsic) came from: "bag", "given" or
+        # "given, replacing the bag's"
+        self.ir1_calibration = self.color_calibration = "bag"
         self.sync_tolerance = float(sync_tolerance)
         if not self.sync_tolerance > 0:
             raise InputError(f"sync tolerance must be positive, got {sync_tolerance}")
@@ -195,11 +197,14 @@ class Recording(RigReader):
                                  f"expected 16UC1/mono16")
             if role == "color" and pixels.dtype != np.uint8:
                 raise InputError(f"{self.path}: colour topic {stream.image} has 16-bit encoding {msg.encoding!r}")
+        for role, name, camera, source in (("ir", "IR", self.rig.ir1, self.ir1_calibration),
+                                           ("color", "colour", self.rig.color, self.color_calibration)):
+            msg = self._first_images.get(role)
+            if msg is not None and camera is not None and (msg.width, msg.height) != (camera.width, camera.height):
+                source = "camera_info" if source == "bag" else "given calibration"
+                raise InputError(f"{self.path}: {name} topic {self._streams()[role].image} is {msg.width}x{msg.height} "
+                                 f"but its {source} says {camera.width}x{camera.height}")
         ir = self._first_images["ir"]
-        if (ir.width, ir.height) != (self.rig.ir1.width, self.rig.ir1.height):
-            source = "camera_info" if self.ir1_calibration == "bag" else "given calibration"
-            raise InputError(f"{self.path}: IR topic {self.layout.ir.image} is {ir.width}x{ir.height} but its "
-                             f"{source} says {self.rig.ir1.width}x{self.rig.ir1.height}")
         depth = self._first_images.get("depth")
         if depth is not None and (depth.width, depth.height) != (ir.width, ir.height):
             self._drop_stream("depth", f"depth is {depth.width}x{depth.height}, IR1 is {ir.width}x{ir.height} "
@@ -356,17 +361,18 @@ class Recording(RigReader):
 
 def open_recording(path: str | Path, ir_topic: str | None = None, depth_topic: str | None = None,
                    color_topic: str | None = None, sync_tolerance: float = DEFAULT_SYNC_TOLERANCE,
-                   ir1_camera: Camera | None = None) -> Recording:
+                   calibration: Calibration | None = None) -> Recording:
     """Open a RealSense recording (ROS1 .bag, ROS2 folder). Topics default to the detected layout's.
 
     Returns a Recording with `.layout` (Layout: name and topics), `.rig` (Rig from camera_info and extrinsics),
     `.topics` (name -> TopicInfo), `.ground_truth` (Trajectory or None), `.frames()` (iterator of Frame),
     `.summary()` (one pass: rates, duration, emitter mode). Use it as a context manager to close the file.
-    `ir1_camera` is IR1's calibration when the bag has none, or to use instead of the bag's (`.ir1_calibration`).
+    `calibration` (IR1's, and the colour camera's with T_ir1_color when it has them) is used when the bag has none,
+    or instead of the bag's (`.ir1_calibration`, `.color_calibration`).
     Raises InputError (one line, naming the file/topic) for anything a user can fix.
     """
     return Recording(path, ir_topic=ir_topic, depth_topic=depth_topic, color_topic=color_topic,
-                     sync_tolerance=sync_tolerance, ir1_camera=ir1_camera)
+                     sync_tolerance=sync_tolerance, calibration=calibration)
 
 
 

@@ -1,4 +1,4 @@
-"""The rig a recording describes: IR1 (from its camera_info, or the one given), colour and IR2 cameras, their
+"""The rig a recording describes: IR1 and colour (from their camera_info, or the ones given), IR2, their
 extrinsics (librealsense tf/0, realsense-ros extrinsics topics or the /tf_static tree) and the depth unit.
 
 A mixin of datasets.bag_reader.Recording: it reads the first messages the Recording gathered.
@@ -40,20 +40,26 @@ class RigReader:
     def _ir1(self, firsts: dict[str, tuple[int, bytes]]) -> tuple[Camera, str]:
         """IR1's camera and frame_id: the bag's camera_info, or the one given, which replaces the bag's."""
         topic = self._streams()["ir"].camera_info
-        if self._ir1_camera is None:
+        if self._calibration is None:
             return self._camera(topic, "ir", firsts)
-        if topic is None or topic not in firsts:
-            self.ir1_calibration = "given"
-            return self._ir1_camera, ""
-        self.ir1_calibration = "given, replacing the bag's"
-        return self._ir1_camera, self._deserialize(firsts[topic][1], self.topics[topic].msgtype, topic).header.frame_id
+        self.ir1_calibration = self._given_source(topic, firsts)
+        if self.ir1_calibration == "given":
+            return self._calibration.ir1, ""
+        return self._calibration.ir1, self._deserialize(firsts[topic][1], self.topics[topic].msgtype,
+                                                        topic).header.frame_id
+
+    @staticmethod
+    def _given_source(topic: str | None, firsts) -> str:
+        return "given, replacing the bag's" if topic is not None and topic in firsts else "given"
 
     def _read_rig(self, firsts: dict[str, tuple[int, bytes]]) -> Rig:
+        """The rig; a given colour camera (with its extrinsic) is set after the bag's extrinsics, which skip it."""
         streams = self._streams()
         ir1, ir1_frame = self._ir1(firsts)
+        given_color = "color" in streams and self._calibration is not None and self._calibration.color is not None
         cameras: dict[str, tuple[Camera, str]] = {}
         for role in ("color", "ir2"):
-            if role not in streams:
+            if role not in streams or (role == "color" and given_color):
                 continue
             if streams[role].camera_info not in firsts:
                 self._drop_stream(role, f"no camera_info for {role} topic {streams[role].image}")
@@ -64,6 +70,9 @@ class RigReader:
             self._librealsense_extrinsics(rig, firsts)
         else:
             self._ros_extrinsics(rig, firsts, ir1_frame, {r: c[1] for r, c in cameras.items()})
+        if given_color:
+            rig.color, rig.T_ir1_color = self._calibration.color, self._calibration.T_ir1_color
+            self.color_calibration = self._given_source(streams["color"].camera_info, firsts)
         rig.depth_scale = self._depth_scale(firsts)
         return rig
 

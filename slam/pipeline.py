@@ -70,11 +70,11 @@ def loop_records(slam, gt: Trajectory | None, mode: str) -> list[LoopRecord]:
 
 def open_run_recording(bag: Path, options: RunOptions):
     """The recording with the run's topics and calibration (--calibration read here: its errors name the file)."""
-    from datasets.calibration import read_camera_info_yaml
+    from datasets.calibration import read_calibration
 
-    ir1 = read_camera_info_yaml(options.calibration) if options.calibration else None
+    calibration = read_calibration(options.calibration) if options.calibration else None
     return open_recording(bag, ir_topic=options.ir_topic, depth_topic=options.depth_topic,
-                          color_topic=options.color_topic, ir1_camera=ir1)
+                          color_topic=options.color_topic, calibration=calibration)
 
 
 def _depth_odometry_state(options: RunOptions) -> str:

@@ -37,7 +37,8 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="rgbd uses the depth aligned to IR1; auto: rgbd when the recording has it, mono otherwise")
     p.add_argument("--gt", type=Path, default=None, help="ground-truth TUM file (default: ground truth in the bag)")
     p.add_argument("--calibration", type=Path, default=None, metavar="FILE",
-                   help="IR1 camera_info YAML: used when the bag has none, and instead of the bag's when it has one")
+                   help="IR1 camera_info YAML or Kalibr camchain (IR1, colour): used when the bag has none, "
+                        "and instead of the bag's when it has one")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: runs/PARENT-STEM_FRONTEND_MODE, from the bag's folder and name)")
     p.add_argument("--force", action="store_true", help="write into --out even if it holds another run's outputs")
@@ -107,10 +108,13 @@ def run(args: argparse.Namespace) -> int:
         return _run_live(args, options, run_recording)
     with open_run_recording(args.bag, options) as rec:
         mode, why = resolve_mode(options.mode, rec.streams, options.frontend)
-        calibration = rec.ir1_calibration
+        replaced = [(what, bags) for what, bags, source in (
+            ("IR1 intrinsics", "camera_info", rec.ir1_calibration),
+            ("colour intrinsics and IR1-colour extrinsic", "camera_info and extrinsics", rec.color_calibration))
+            if source == "given, replacing the bag's"]
     print(f"slam run: mode {mode} ({why})")
-    if calibration == "given, replacing the bag's":
-        print(f"slam run: note: IR1 intrinsics from {args.calibration}, not the bag's camera_info")
+    for what, bags in replaced:
+        print(f"slam run: note: {what} from {args.calibration}, not the bag's {bags}")
     out: Path = args.out or default_folder(args.bag, args.frontend, mode)
     return _run_into(out, identity(args.bag, replace(options, mode=mode)), args, options,
                      lambda o: run_recording(args.bag, out, o))

@@ -35,7 +35,7 @@ class RunOptions:
     ir_topic: str | None = None
     depth_topic: str | None = None
     color_topic: str | None = None
-    calibration: Path | None = None  # IR1 camera_info YAML: used when the bag has none, else replaces the bag's
+    calibration: Path | None = None  # camera_info YAML or Kalibr camchain: used when the bag has none, else replaces
 
 
 def resolve_mode(requested: str, streams, frontend: str) -> tuple[str, str]:
