@@ -23,7 +23,7 @@ from datasets.sim.dot_stats import DotStats, measure_dots  # noqa: E402
 from datasets.sim.lighting import lighting_preset  # noqa: E402
 from datasets.sim.render import Renderer  # noqa: E402
 from datasets.sim.rig import d455_rig, look_at  # noqa: E402
-from datasets.sim.scene import make_material  # noqa: E402
+from datasets.sim.materials import make_material  # noqa: E402
 from datasets.sim.scenes import flat_wall_scene, make_scene, wall_view_pose  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

@@ -11,8 +11,9 @@ import pytest
 import slam.cli
 from datasets.errors import InputError
 from datasets.sim.free_floor import ROBOT_TOP_M, free_floor, place_path
+from datasets.sim.materials import uniform_material
 from datasets.sim.paper_sequences import PAPER_SEQUENCES, TARGETS, paper_target, paper_trajectory
-from datasets.sim.scene import Box, Scene, uniform_material
+from datasets.sim.scene import Box, Scene
 from datasets.sim.scenes import SCENE_NAMES, make_scene
 from slam.evaluation import path_length
 

@@ -12,10 +12,11 @@ from datasets.camera import Rig as CameraRig
 from datasets.errors import InputError
 from datasets.sim.dot_stats import measure_dots
 from datasets.sim.lighting import Lighting, lighting_preset
+from datasets.sim.materials import make_material, uniform_material
 from datasets.sim.pattern import POWER_REFERENCE, make_pattern
 from datasets.sim.render import Renderer
 from datasets.sim.rig import d455_rig, look_at
-from datasets.sim.scene import Box, Quad, Scene, make_material, uniform_material
+from datasets.sim.scene import Box, Quad, Scene
 from datasets.sim.scenes import flat_wall_scene, make_scene, wall_view_pose
 
 RIG = d455_rig()

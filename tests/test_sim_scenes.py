@@ -7,10 +7,11 @@ import pytest
 
 from datasets.errors import InputError
 from datasets.sim.lighting import lighting_preset
+from datasets.sim.materials import ARUCO_TOTAL_MODULES, aruco_material
 from datasets.sim.raycast import Hits, cast_rays, surface
 from datasets.sim.render import Renderer
 from datasets.sim.rig import d455_rig, look_at
-from datasets.sim.scene import ARUCO_TOTAL_MODULES, Box, aruco_material
+from datasets.sim.scene import Box
 from datasets.sim.scenes import (SCENE_NAMES, TEST_SCENES, TRAINING_SCENES, flat_wall_scene, make_scene,
                                  require_training_scene, wall_view_pose)
 

@@ -13,7 +13,8 @@ from datasets.sim.paper_sequences import PAPER_NAMES, PAPER_SEQUENCES, PaperSequ
 from datasets.sim.pattern import DotPattern, make_pattern
 from datasets.sim.render import Renderer, SimFrame
 from datasets.sim.rig import SimRig, d455_rig, look_at
-from datasets.sim.scene import Box, DriveArea, Frustum, Material, Quad, Scene, make_material, uniform_material
+from datasets.sim.materials import Material, make_material, uniform_material
+from datasets.sim.scene import Box, DriveArea, Frustum, Quad, Scene
 from datasets.sim.scenes import (SCENE_NAMES, TEST_SCENES, TRAINING_SCENES, flat_wall_scene, make_scene,
                                  require_training_scene, wall_view_pose)
 from datasets.sim.sensor import Exposure, SensorModel

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from datasets.errors import InputError
-from datasets.sim.scene import (Box, DriveArea, Frustum, Material, Quad, Scene, books, cardboard, carpet,
-                                ceiling_tiles, concrete, dark_fabric, door, foliage, metal, painted_wall, plastic,
-                                poster, whiteboard, wood)
+from datasets.sim.materials import (Material, books, cardboard, carpet, ceiling_tiles, concrete, dark_fabric, door,
+                                    foliage, metal, painted_wall, plastic, poster, whiteboard, wood)
+from datasets.sim.scene import Box, DriveArea, Frustum, Quad, Scene
 
 TRAINING_SCENES: tuple[str, ...] = (
     tuple(f"office-{i}" for i in range(1, 7)) + tuple(f"lab-{i}" for i in range(1, 5))
