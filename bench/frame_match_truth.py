@@ -28,7 +28,7 @@ from denoise.registry import make_denoiser
 from frontend.evaluation import CORRECT_PX, correct_matches, depth_transfers
 from frontend.matching import Matches, match_features
 from frontend.registry import make_extractor
-from slam.bench.command import frontend_choice
+from slam.bench.plan import frontend_choice
 from slam.config import SlamConfig
 from slam.optical_flow import follow
 from slam.pipeline import ORACLE_FRONTEND

@@ -27,7 +27,7 @@ from datasets.sim.truth import TruthReader
 from datasets.trajectory import Trajectory
 from denoise.registry import make_denoiser
 from frontend.registry import make_extractor
-from slam.bench.command import frontend_choice
+from slam.bench.plan import frontend_choice
 from slam.config import SlamConfig
 from slam.evaluation import ate, still_rmse
 from slam.frontends import FRONTENDS, camera_for, frame_image

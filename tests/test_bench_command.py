@@ -13,6 +13,9 @@ import torch
 import slam.cli
 from datasets.trajectory import Trajectory
 from slam.bench import command as bench
+from slam.bench import runs as bench_runs
+from slam.bench import sequences as bench_sequences
+from slam.bench.plan import Sequence, plan
 from slam.bench.plot import COLOURS, Track, draw_top_view
 from slam.bench.table import RunRecord, make_cell, markdown, targets
 from slam.pipeline import ORACLE_FRONTEND, RunOptions
@@ -112,7 +115,7 @@ def parse(*argv) -> argparse.Namespace:
 
 def test_quick_plan_covers_table_2_and_the_ablations(tmp_path):
     s = bench.settings_from(parse("--out", tmp_path, "--quick"))
-    runs = bench.plan(s)
+    runs = plan(s)
     assert s.run.resize is None and s.seeds == 1 and s.scenes == ["test-office"]  # each frontend its own scale
     main = {(r.sequence.seq, r.sequence.light, r.frontend) for r in runs if r.variant == "main"}
     assert len(main) == 3 * 2 * (4 + 1) and len(runs) == len(main) + 8  # four frontends and the oracle
@@ -123,55 +126,55 @@ def test_quick_plan_covers_table_2_and_the_ablations(tmp_path):
     assert {r.options(s.run).mode for r in runs if r.variant.startswith("rgbd")} == {"rgbd"}
     assert not [r for r in runs if r.variant == "rgbd-no-loop" and r.options(s.run).loop_closure]
     assert {r.options(s.run).frontend for r in runs if r.frontend == ORACLE_FRONTEND} == {"raw-ir"}
-    assert not [r for r in bench.plan(bench.settings_from(parse("--out", tmp_path, "--quick", "--no-oracle")))
+    assert not [r for r in plan(bench.settings_from(parse("--out", tmp_path, "--quick", "--no-oracle")))
                 if r.frontend == ORACLE_FRONTEND]
     assert not [r for r in runs if r.variant == "no-loop" and r.options(s.run).loop_closure]
     assert bench.settings_from(parse("--out", tmp_path, "--quick", "--seeds", "2", "--resize", "1")).seeds == 2
 
 
 def test_a_cached_sequence_is_reused_only_when_rendered_alike(tmp_path):
-    seq = bench.Sequence("test-office", "fb", "ell", 0)
+    seq = Sequence("test-office", "fb", "ell", 0)
     s = bench.settings_from(parse("--out", tmp_path, "--max-frames", "5"))
     folder = tmp_path / "seq"
     folder.mkdir()
     (folder / "seq.bag").write_bytes(b"x")
     (folder / "meta.json").write_text(json.dumps({"interrupted": False}))
-    (folder / bench.SIM_RECORD).write_text(json.dumps({"argv": bench.sim_argv(seq, s, color=True)}))
-    assert bench.rendered(folder, bench.sim_argv(seq, s, color=True))
-    assert bench.rendered(folder, bench.sim_argv(seq, s, color=False))  # colour present but unused: fine
-    assert not bench.rendered(folder, bench.sim_argv(bench.Sequence("test-office", "fb", "ell", 1), s, color=True))
-    (folder / bench.SIM_RECORD).write_text(json.dumps({"argv": bench.sim_argv(seq, s, color=False)}))
-    assert not bench.rendered(folder, bench.sim_argv(seq, s, color=True))  # no colour stream to run rgb on
+    (folder / bench_sequences.SIM_RECORD).write_text(json.dumps({"argv": bench_sequences.sim_argv(seq, s, color=True)}))
+    assert bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=True))
+    assert bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=False))  # colour present but unused: fine
+    assert not bench_sequences.rendered(folder, bench_sequences.sim_argv(Sequence("test-office", "fb", "ell", 1), s, color=True))
+    (folder / bench_sequences.SIM_RECORD).write_text(json.dumps({"argv": bench_sequences.sim_argv(seq, s, color=False)}))
+    assert not bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=True))  # no colour stream to run rgb on
     (folder / "meta.json").write_text(json.dumps({"interrupted": True}))
-    assert not bench.rendered(folder, bench.sim_argv(seq, s, color=False))
+    assert not bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=False))
 
 
 def test_a_run_is_finished_only_if_complete_with_the_same_options_and_weights(tmp_path):
     options, bag = RunOptions(frontend="clear-ir", resize=0.5), tmp_path / "seq.bag"
-    made = bench.run_record(options, bag, "ab12")
-    (tmp_path / bench.RUN_RECORD).write_text(json.dumps(made))
+    made = bench_runs.run_record(options, bag, "ab12")
+    (tmp_path / bench_runs.RUN_RECORD).write_text(json.dumps(made))
     rep = report()
     (tmp_path / "report.json").write_text(json.dumps(rep))
-    assert bench.finished(tmp_path, bench.run_record(options, bag, "ab12")) == rep
-    assert bench.finished(tmp_path, bench.run_record(RunOptions(frontend="clear-ir", resize=0.25), bag, "ab12")) is None
-    assert bench.finished(tmp_path, bench.run_record(options, bag, "cd34")) is None  # retrained weights: run again
+    assert bench_runs.finished(tmp_path, bench_runs.run_record(options, bag, "ab12")) == rep
+    assert bench_runs.finished(tmp_path, bench_runs.run_record(RunOptions(frontend="clear-ir", resize=0.25), bag, "ab12")) is None
+    assert bench_runs.finished(tmp_path, bench_runs.run_record(options, bag, "cd34")) is None  # retrained weights: run again
     with pytest.MonkeyPatch.context() as mp:  # other code: run again
-        mp.setattr(bench, "code_sha256", lambda: "0" * 64)
-        assert bench.finished(tmp_path, bench.run_record(options, bag, "ab12")) is None
+        mp.setattr(bench_runs, "code_sha256", lambda: "0" * 64)
+        assert bench_runs.finished(tmp_path, bench_runs.run_record(options, bag, "ab12")) is None
     (tmp_path / "report.json").write_text(json.dumps(rep | {"interrupted": True}))
-    assert bench.finished(tmp_path, made) is None
+    assert bench_runs.finished(tmp_path, made) is None
 
 
 def test_source_hash_follows_python_sources_only(tmp_path):
     (tmp_path / "pkg" / "sub").mkdir(parents=True)
     (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
     (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
-    first = bench.source_sha256([tmp_path / "pkg"])
+    first = bench_runs.source_sha256([tmp_path / "pkg"])
     (tmp_path / "pkg" / "notes.md").write_text("not code")
-    assert bench.source_sha256([tmp_path / "pkg"]) == first
+    assert bench_runs.source_sha256([tmp_path / "pkg"]) == first
     (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 3\n")
-    assert bench.source_sha256([tmp_path / "pkg"]) != first
-    assert len(bench.code_sha256()) == 64
+    assert bench_runs.source_sha256([tmp_path / "pkg"]) != first
+    assert len(bench_runs.code_sha256()) == 64
 
 
 def test_top_view_draws_each_estimate():
@@ -287,7 +290,7 @@ def test_bad_flags_are_one_line_exit_2(tmp_path, capsys, argv, message):
 
 def test_weights_flag_scores_candidate_weights_instead_of_the_shipped_file(tmp_path):
     from denoise.weights import build_model, default_weights_path, save_weights
-    from slam.bench.command import build_denoisers
+    from slam.bench.runs import build_denoisers
 
     torch.manual_seed(0)
     candidate = tmp_path / "candidate.pt"

@@ -25,18 +25,11 @@ are cores to spare, with --jobs.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import functools
-import hashlib
-import io
-import json
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 from pathlib import Path
-
-from tqdm import tqdm
 
 from datasets.atomic import atomic_write_text
 from datasets.errors import InputError
@@ -44,13 +37,12 @@ from datasets.sim.lighting import PRESETS
 from datasets.sim.scenes import TEST_SCENES
 from datasets.sim.trajectories import SEQUENCES
 from datasets.trajectory import read_tum
+from slam.bench.plan import Settings, ablation_frontends, frontend_choice, plan
+from slam.bench.runs import build_denoisers, execute, execute_parallel
 from slam.bench.table import RunRecord, csv_text, make_cells, markdown, results_json
 from slam.frontends import FRONTENDS, frontend_scales
 from slam.pipeline import ORACLE_FRONTEND
-from slam.run_options import FEATURES, RunOptions, check_options, image_scale
-
-SIM_RECORD = "bench-sim.json"  # beside a rendered sequence: the `slam sim` options it was rendered with
-RUN_RECORD = "bench-run.json"  # beside a run's report: the options it ran with
+from slam.run_options import FEATURES, RunOptions, check_options
 
 # resize None: every frontend at its own default image scale (slam.frontends.FrontendChoice.scale)
 QUICK = {"scenes": ["test-office"], "seeds": 1, "frontends": ["raw-ir", "ir-classical", "clear-ir", "rgb"],
@@ -89,25 +81,6 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", nargs="+", default=[], metavar="MODEL=FILE",
                    help="a learned denoiser's weights instead of the shipped file, e.g. clear-ir=runs/ft/clear-ir.pt "
                         "(candidate weights scored before they are shipped)")
-
-
-@dataclass(frozen=True)
-class Settings:
-    out: Path
-    sequences: Path
-    scenes: list[str]
-    seqs: list[str]
-    lights: list[str]
-    frontends: list[str]
-    seeds: int
-    decimate: int
-    max_frames: int | None
-    ablation_frontend: str
-    ablation_lights: list[str]  # empty: no ablation rows
-    oracle: bool  # add the ORACLE_FRONTEND row (and its ablations)
-    run: RunOptions  # the options of the frontend rows (frontend filled per run)
-    quick: bool
-    weights: dict[str, str] = field(default_factory=dict)  # learned denoiser → weights file (default: shipped)
 
 
 def parse_weights(items: list[str]) -> dict[str, str]:
@@ -152,186 +125,6 @@ def settings_from(args: argparse.Namespace) -> Settings:
     if settings.out.exists() and not settings.out.is_dir():
         raise InputError(f"--out {settings.out} exists and is not a folder")
     return settings
-
-
-@dataclass(frozen=True)
-class Sequence:
-    scene: str
-    seq: str
-    light: str
-    seed: int
-
-    @property
-    def name(self) -> str:
-        return f"{self.scene}_{self.seq}_{self.light}_seed{self.seed}"
-
-
-def ablation_frontends(settings: Settings) -> list[str]:
-    return [settings.ablation_frontend] + ([ORACLE_FRONTEND] if settings.oracle else [])
-
-
-def frontend_choice(frontend: str):
-    """The slam.frontends choice a bench row runs with (the oracle reads IR1, like raw-ir, then swaps the image)."""
-    return FRONTENDS["raw-ir" if frontend == ORACLE_FRONTEND else frontend]
-
-
-@dataclass(frozen=True)
-class PlannedRun:
-    sequence: Sequence
-    frontend: str
-    variant: str  # "main", "no-loop", "rgbd" or "rgbd-no-loop" (see slam.bench.table.RunRecord)
-
-    @property
-    def name(self) -> str:
-        return self.frontend if self.variant == "main" else f"{self.frontend}_{self.variant}"
-
-    def options(self, base: RunOptions) -> RunOptions:
-        return replace(base, frontend=frontend_choice(self.frontend).name,
-                       loop_closure=not self.variant.endswith("no-loop"),
-                       mode="rgbd" if self.variant.startswith("rgbd") else base.mode)
-
-
-def plan(settings: Settings) -> list[PlannedRun]:
-    """Every run, grouped by sequence so each sequence is rendered just before its first run."""
-    runs = []
-    for scene in settings.scenes:
-        for seq in settings.seqs:
-            for light in settings.lights:
-                for seed in range(settings.seeds):
-                    s = Sequence(scene, seq, light, seed)
-                    runs += [PlannedRun(s, f, "main") for f in settings.frontends]
-                    if settings.oracle:
-                        runs.append(PlannedRun(s, ORACLE_FRONTEND, "main"))
-                    if light in settings.ablation_lights:
-                        for f in ablation_frontends(settings):
-                            if seq == "sq2":
-                                runs.append(PlannedRun(s, f, "no-loop"))
-                            if seq in ("sq1", "sq2") and settings.run.mode != "rgbd":
-                                runs.append(PlannedRun(s, f, "rgbd"))
-                                if seq == "sq2":
-                                    runs.append(PlannedRun(s, f, "rgbd-no-loop"))
-    return runs
-
-
-def sim_argv(sequence: Sequence, settings: Settings, color: bool) -> list[str]:
-    argv = ["--scene", sequence.scene, "--seq", sequence.seq, "--light", sequence.light, "--seed", str(sequence.seed),
-            "--decimate", str(settings.decimate)]
-    if settings.max_frames is not None:
-        argv += ["--max-frames", str(settings.max_frames)]
-    return argv + ([] if color else ["--no-color"])
-
-
-def _read_json(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def rendered(folder: Path, argv: list[str]) -> bool:
-    """Whether `folder` holds a complete render made with these `slam sim` options (one with colour serves a
-    request without)."""
-    record, meta = _read_json(folder / SIM_RECORD), _read_json(folder / "meta.json")
-    if record is None or meta is None or meta.get("interrupted") or not (folder / "seq.bag").is_file():
-        return False
-    have = record.get("argv", [])
-    strip = [a for a in argv if a != "--no-color"]
-    return [a for a in have if a != "--no-color"] == strip and ("--no-color" in argv or "--no-color" not in have)
-
-
-def keep_out_of_git(cache: Path) -> None:
-    """A `*` .gitignore in the sequence cache (as `python -m venv` does): a bench folder inside a repository keeps
-    its tables and reports under version control but never its hundreds of MB of rendered bags."""
-    cache.mkdir(parents=True, exist_ok=True)
-    ignore = cache / ".gitignore"
-    if not ignore.exists():
-        atomic_write_text(ignore, "# rendered by slam bench, remade on demand\n*\n")
-
-
-def render(sequence: Sequence, settings: Settings, color: bool, log) -> Path | None:
-    """The sequence's bag, rendered now unless a matching render is cached; None if rendering was interrupted."""
-    from datasets.sim import command as sim
-
-    folder = settings.sequences / sequence.name
-    keep_out_of_git(settings.sequences)
-    argv = sim_argv(sequence, settings, color)
-    if rendered(folder, argv):
-        return folder / "seq.bag"
-    (folder / SIM_RECORD).unlink(missing_ok=True)
-    parser = argparse.ArgumentParser(prog="slam sim")
-    sim.configure(parser)
-    with contextlib.redirect_stdout(io.StringIO()) as said:
-        code = sim.run(parser.parse_args([*argv, "--out", str(folder)]))
-    log(f"{sequence.name}: {said.getvalue().strip()}")
-    if code != 0:
-        return None
-    atomic_write_text(folder / SIM_RECORD, json.dumps({"argv": argv}, indent=2) + "\n")
-    return folder / "seq.bag"
-
-
-def source_sha256(roots: list[Path]) -> str:
-    """sha256 over the Python sources under `roots` (relative paths and contents, in sorted order)."""
-    digest = hashlib.sha256()
-    for root in roots:
-        for path in sorted(root.rglob("*.py")):
-            digest.update(f"{root.name}/{path.relative_to(root).as_posix()}\0".encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
-@functools.cache
-def code_sha256() -> str:
-    """The toolkit code a run executes (datasets, denoise, frontend, slam), so a run made by other code is run
-    again instead of being reused with stale figures."""
-    import datasets
-    import denoise
-    import frontend
-
-    return source_sha256([Path(m.__file__).parent for m in (datasets, denoise, frontend)] + [Path(__file__).parents[1]])
-
-
-def run_record(options: RunOptions, bag: Path, weights_sha256: str | None) -> dict:
-    """What a run's result depends on: its options, its recording, the denoiser weights (None: not learned) and the
-    code."""
-    return {"bag": str(bag), **{k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(options).items()},
-            "image_scale": image_scale(options), "weights_sha256": weights_sha256, "code_sha256": code_sha256()}
-
-
-def finished(run_dir: Path, record: dict) -> dict | None:
-    """The report of a complete earlier run made alike (same `run_record`), or None."""
-    report = _read_json(run_dir / "report.json")
-    if report is None or report.get("interrupted", True) or _read_json(run_dir / RUN_RECORD) != record:
-        return None
-    return report
-
-
-@dataclass
-class Preprocessing:
-    denoiser: object  # a denoise.base.Denoiser
-    weights_sha256: str | None  # of the weights file (shipped or --weights), for learned methods
-
-
-def build_denoisers(frontends: list[str], weights: dict[str, str] | None = None
-                    ) -> tuple[dict[str, Preprocessing], dict[str, str]]:
-    """Each frontend's preprocessing, built once (learned ones from `weights` where it names them, else the shipped
-    file); frontends that cannot run map to the reason instead."""
-    from denoise.registry import make_denoiser
-    from denoise.weights import MODELS, default_weights_path
-
-    built, skipped = {}, {}
-    for f in dict.fromkeys(frontends):
-        name = frontend_choice(f).denoiser
-        path = Path((weights or {}).get(name) or default_weights_path(name)) if name in MODELS else None
-        if path is not None and not path.is_file():
-            skipped[f] = f"no weights: {path} not found (train with `slam train-denoiser --model {name}`)"
-            continue
-        try:
-            denoiser = make_denoiser(name, path)
-        except InputError as e:
-            skipped[f] = f"unusable weights: {e}"
-            continue
-        built[f] = Preprocessing(denoiser, hashlib.sha256(path.read_bytes()).hexdigest() if path else None)
-    return built, skipped
 
 
 def _tracked_camera(bag: Path, frontend: str):
@@ -398,112 +191,6 @@ def _header(settings: Settings, argv: list[str], wall_s: float, counts: dict, lo
             + "".join(f" {f} weights sha256 {sha[:12]}"
                       + (f" ({settings.weights[frontend_choice(f).denoiser]}, not the shipped file)."
                          if frontend_choice(f).denoiser in settings.weights else ".") for f, sha in weights.items())]
-
-
-def execute(settings: Settings, planned_runs: list[PlannedRun], preprocessing: dict[str, Preprocessing],
-            skipped: dict[str, str], counts: dict, bar=None) -> list[RunRecord]:
-    """Render and run `planned_runs` in order (reusing what is done); stops at Ctrl-C with counts["interrupted"]
-    set. `bar`: a progress bar to advance (default: one of its own)."""
-    from slam.pipeline import run_recording
-
-    color = any(frontend_choice(f).stream == "color" for f in settings.frontends if f not in skipped)
-    records: list[RunRecord] = []
-    bags: dict[Sequence, Path] = {}
-    own_bar = bar is None
-    bar = tqdm(total=len(planned_runs), desc="bench", unit="run", disable=None, file=sys.stderr) if own_bar else bar
-
-    def add(record: RunRecord) -> None:
-        records.append(record)
-        bar.update(1)
-    try:
-        for planned in planned_runs:
-            s = planned.sequence
-            options = planned.options(settings.run)
-            run_dir = Path("runs") / s.name / planned.name
-            record = RunRecord(s.scene, s.seq, s.light, s.seed, planned.frontend, planned.variant, options.mode,
-                               status="skipped", run_dir=str(run_dir))
-            bar.set_postfix_str(f"{s.name} {planned.name}")
-            if planned.frontend in skipped:
-                add(replace(record, reason=skipped[planned.frontend]))
-                continue
-            if options.mode == "rgbd" and frontend_choice(planned.frontend).stream != "ir":
-                add(replace(record, reason="n/a: RGB-D uses the depth aligned to IR1, so IR frontends only"))
-                continue
-            if s not in bags:
-                cached = rendered(settings.sequences / s.name, sim_argv(s, settings, color))
-                bag = render(s, settings, color, bar.write)
-                if bag is None:
-                    counts["interrupted"] = True
-                    break
-                counts["sequences_reused" if cached else "sequences_rendered"] += 1
-                bags[s] = bag
-            pre = preprocessing[planned.frontend]
-            oracle = planned.frontend == ORACLE_FRONTEND
-            made = run_record(options, bags[s], pre.weights_sha256) | ({"oracle": True} if oracle else {})
-            report = finished(settings.out / run_dir, made)
-            if report is None:
-                atomic_write_text(settings.out / run_dir / RUN_RECORD, json.dumps(made, indent=2) + "\n")
-                result = run_recording(bags[s], settings.out / run_dir, options, denoiser=pre.denoiser,
-                                       leave_progress=False, oracle_truth=bags[s].parent / "truth" if oracle else None)
-                if result.interrupted:
-                    counts["interrupted"] = True
-                    break
-                report = json.loads(result.to_json())
-                counts["runs_run"] += 1
-            else:
-                counts["runs_reused"] += 1
-            add(replace(record, status="done", report=report))
-    except KeyboardInterrupt:
-        counts["interrupted"] = True
-    finally:
-        if own_bar:
-            bar.close()
-    return records
-
-
-def _execute_sequence(settings: Settings, planned_runs: list[PlannedRun]) -> tuple[list[RunRecord], dict]:
-    """One worker process of --jobs: its own preprocessing models and torch threads, one sequence's runs."""
-    import torch
-
-    torch.set_num_threads(settings.run.threads)
-    preprocessing, skipped = build_denoisers([p.frontend for p in planned_runs], settings.weights)
-    counts = {"runs_run": 0, "runs_reused": 0, "sequences_rendered": 0, "sequences_reused": 0, "interrupted": False}
-    quiet = tqdm(total=len(planned_runs), disable=True)  # the parent's bar counts the runs
-    return execute(settings, planned_runs, preprocessing, skipped, counts, quiet), counts
-
-
-def execute_parallel(settings: Settings, jobs: int, counts: dict) -> list[RunRecord]:
-    """Every planned run, one sequence per worker process at a time (`jobs` of them), in the plan's order; Ctrl-C
-    lets the workers keep what they finished."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    runs = plan(settings)
-    by_sequence: dict[Sequence, list[PlannedRun]] = {}
-    for planned in runs:
-        by_sequence.setdefault(planned.sequence, []).append(planned)
-    done: dict[Sequence, list[RunRecord]] = {}
-    bar = tqdm(total=len(runs), desc=f"bench ({jobs} jobs)", unit="run", disable=None, file=sys.stderr)
-    pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
-    futures = {}
-    try:
-        futures = {pool.submit(_execute_sequence, settings, group): seq for seq, group in by_sequence.items()}
-        for future in as_completed(futures):
-            records, worker_counts = future.result()
-            done[futures[future]] = records
-            for key, value in worker_counts.items():
-                counts[key] = (counts[key] or value) if key == "interrupted" else counts[key] + value
-            bar.update(len(records))
-    except KeyboardInterrupt:
-        counts["interrupted"] = True
-        pool.shutdown(wait=True, cancel_futures=True)
-        for future, seq in futures.items():
-            if future.done() and not future.cancelled() and future.exception() is None and seq not in done:
-                done[seq] = future.result()[0]
-    finally:
-        pool.shutdown(wait=True)
-        bar.close()
-    return [r for seq in by_sequence if seq in done for r in done[seq]]
 
 
 def run(args: argparse.Namespace) -> int:
