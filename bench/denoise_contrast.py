@@ -10,7 +10,8 @@ import argparse
 import numpy as np
 
 from datasets.sim.scenes import TEST_SCENES
-from denoise.eval_command import LIGHTS, build_methods, output_in_ir1, parse_weights, rendered_source
+from denoise.eval_command import build_methods, output_in_ir1, parse_weights
+from denoise.eval_set import LIGHTS, rendered_source
 
 
 def main() -> None:

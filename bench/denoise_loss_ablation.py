@@ -33,7 +33,7 @@ from datasets.errors import InputError
 from datasets.pairs import warp_color_to_ir1
 from datasets.training_inputs import check_training_scene, resolve_input
 from denoise import train_command
-from denoise.eval_command import EvalFrame, sim_folder_source
+from denoise.eval_set import EvalFrame, sim_folder_source
 from denoise.evaluation import ImageScores, score_image
 from denoise.loss import LOSS_TERMS
 from denoise.registry import make_denoiser

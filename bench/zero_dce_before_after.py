@@ -20,7 +20,7 @@ import torch
 from datasets.atomic import atomic_write_bytes, atomic_write_text
 from datasets.sim.scenes import TEST_SCENES
 from denoise.base import pad_to_multiple, to_grey
-from denoise.eval_command import rendered_source
+from denoise.eval_set import rendered_source
 from denoise.weights import build_model, default_weights_path, load_weights
 from denoise.zero_dce import DCENet, ZeroReferenceLoss
 

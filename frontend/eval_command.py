@@ -28,7 +28,8 @@ from tqdm import tqdm
 from datasets.atomic import atomic_write_bytes, atomic_write_text
 from datasets.errors import InputError
 from denoise.base import Denoiser
-from denoise.eval_command import LIGHTS, backend_of, build_methods, scene_paths
+from denoise.eval_command import backend_of, build_methods
+from denoise.eval_set import LIGHTS, scene_paths
 from denoise.evaluation import measure_latency
 from frontend.base import Extractor
 from frontend.evaluation import (CORRECT_PX, PairScores, corner_error, depth_transfers, dilate_mask,

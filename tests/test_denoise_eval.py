@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from denoise import eval_command
+from denoise.eval_report import FLAT
 from denoise.classical import remove_dots
 from denoise.evaluation import (count_markers, detect_markers, dot_residual, fit_gain_offset, measure_latency, psnr,
                                 score_image, ssim)
@@ -194,11 +195,11 @@ def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch,
     assert set(result["skipped"]) == {"clear-ir"}
     assert result["methods"]["unet"]["weights"] == str(tmp_path / "unet.pt")
     sim = result["sim"]["results"]
-    assert set(sim) == {"raw", "ir-classical", "clahe", "unet", eval_command.FLAT}
+    assert set(sim) == {"raw", "ir-classical", "clahe", "unet", FLAT}
     assert all(set(v) == {"well-lit", "ell"} and v["ell"]["frames"] == 1 for v in sim.values())
     # the dotted input keeps its dots, the dot remover does not
     assert sim["raw"]["ell"]["dot_residual"] > 0.2 > sim["ir-classical"]["ell"]["dot_residual"]
-    assert sim["ir-classical"]["well-lit"]["psnr_fitted"] > sim[eval_command.FLAT]["well-lit"]["psnr_fitted"]
+    assert sim["ir-classical"]["well-lit"]["psnr_fitted"] > sim[FLAT]["well-lit"]["psnr_fitted"]
     assert set(result["latency"]) == {"raw", "ir-classical", "clahe", "unet"}
     assert result["latency"]["unet"]["median_ms"] > result["latency"]["raw"]["median_ms"]
     real = result["realir"]["frames"]
