@@ -11,7 +11,8 @@ import torch
 
 from datasets.camera import Camera
 from datasets.sim.rig import rotation_rpy, transform
-from frontend import eval_command
+from frontend import eval_pairs
+from frontend.eval_report import SHEET_TILE_WIDTH
 from frontend.evaluation import (PairScores, corner_error, correct_matches, depth_transfers, dilate_mask,
                                  direction_angle_deg, estimate_homography, homography_transfers, on_dots,
                                  relative_pose, relative_pose_error, repeated, rotation_angle_deg, score_pair)
@@ -184,14 +185,14 @@ def test_pose_pairs_are_a_baseline_apart_reproducible_and_scene_specific():
     from datasets.sim import make_scene
 
     office, lab = make_scene("test-office"), make_scene("test-lab")
-    pairs = eval_command.pose_pairs(office, 0, 4, 640, 480)
+    pairs = eval_pairs.pose_pairs(office, 0, 4, 640, 480)
     for p in pairs:
         travel = np.linalg.norm(p.T_world_b[:3, 3] - p.T_world_a[:3, 3])
-        assert eval_command.PAIR_BASELINE_M <= travel < eval_command.PAIR_BASELINE_M + 0.05
-    again = eval_command.pose_pairs(office, 0, 4, 640, 480)
+        assert eval_pairs.PAIR_BASELINE_M <= travel < eval_pairs.PAIR_BASELINE_M + 0.05
+    again = eval_pairs.pose_pairs(office, 0, 4, 640, 480)
     assert all(np.array_equal(p.T_world_a, q.T_world_a) and np.array_equal(p.homography, q.homography)
                for p, q in zip(pairs, again))
-    other = eval_command.pose_pairs(lab, 0, 4, 640, 480)
+    other = eval_pairs.pose_pairs(lab, 0, 4, 640, 480)
     assert not np.allclose(pairs[0].T_world_a, other[0].T_world_a)
 
 
@@ -228,7 +229,7 @@ def test_eval_features_end_to_end_on_one_pair(tmp_path, monkeypatch, capsys):
     report = (out / "report.md").read_text()
     assert "| orb | raw-ir |" in report and "superpoint_joint.pth: SuperPoint weights file not found" in report
     sheet = cv2.imread(str(out / "keypoints.jpg"))
-    assert sheet is not None and sheet.shape[1] == 2 * eval_command.SHEET_TILE_WIDTH
+    assert sheet is not None and sheet.shape[1] == 2 * SHEET_TILE_WIDTH
 
 
 @pytest.mark.parametrize("argv, message", [
