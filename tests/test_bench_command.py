@@ -14,9 +14,10 @@ import slam.cli
 from datasets.trajectory import Trajectory
 from slam.bench import command as bench
 from slam.bench import runs as bench_runs
-from slam.bench import sequences as bench_sequences
 from slam.bench.plan import Sequence, plan
 from slam.bench.plot import COLOURS, Track, draw_top_view
+from slam.bench.runs import RUN_RECORD, code_sha256, finished, run_record, source_sha256
+from slam.bench.sequences import SIM_RECORD, rendered, sim_argv
 from slam.bench.table import RunRecord, make_cell, markdown, targets
 from slam.pipeline import ORACLE_FRONTEND, RunOptions
 from slam.run_report import Accuracy, RunReport
@@ -139,42 +140,42 @@ def test_a_cached_sequence_is_reused_only_when_rendered_alike(tmp_path):
     folder.mkdir()
     (folder / "seq.bag").write_bytes(b"x")
     (folder / "meta.json").write_text(json.dumps({"interrupted": False}))
-    (folder / bench_sequences.SIM_RECORD).write_text(json.dumps({"argv": bench_sequences.sim_argv(seq, s, color=True)}))
-    assert bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=True))
-    assert bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=False))  # colour present but unused: fine
-    assert not bench_sequences.rendered(folder, bench_sequences.sim_argv(Sequence("test-office", "fb", "ell", 1), s, color=True))
-    (folder / bench_sequences.SIM_RECORD).write_text(json.dumps({"argv": bench_sequences.sim_argv(seq, s, color=False)}))
-    assert not bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=True))  # no colour stream to run rgb on
+    (folder / SIM_RECORD).write_text(json.dumps({"argv": sim_argv(seq, s, color=True)}))
+    assert rendered(folder, sim_argv(seq, s, color=True))
+    assert rendered(folder, sim_argv(seq, s, color=False))  # colour present but unused: fine
+    assert not rendered(folder, sim_argv(Sequence("test-office", "fb", "ell", 1), s, color=True))
+    (folder / SIM_RECORD).write_text(json.dumps({"argv": sim_argv(seq, s, color=False)}))
+    assert not rendered(folder, sim_argv(seq, s, color=True))  # no colour stream to run rgb on
     (folder / "meta.json").write_text(json.dumps({"interrupted": True}))
-    assert not bench_sequences.rendered(folder, bench_sequences.sim_argv(seq, s, color=False))
+    assert not rendered(folder, sim_argv(seq, s, color=False))
 
 
 def test_a_run_is_finished_only_if_complete_with_the_same_options_and_weights(tmp_path):
     options, bag = RunOptions(frontend="clear-ir", resize=0.5), tmp_path / "seq.bag"
-    made = bench_runs.run_record(options, bag, "ab12")
-    (tmp_path / bench_runs.RUN_RECORD).write_text(json.dumps(made))
+    made = run_record(options, bag, "ab12")
+    (tmp_path / RUN_RECORD).write_text(json.dumps(made))
     rep = report()
     (tmp_path / "report.json").write_text(json.dumps(rep))
-    assert bench_runs.finished(tmp_path, bench_runs.run_record(options, bag, "ab12")) == rep
-    assert bench_runs.finished(tmp_path, bench_runs.run_record(RunOptions(frontend="clear-ir", resize=0.25), bag, "ab12")) is None
-    assert bench_runs.finished(tmp_path, bench_runs.run_record(options, bag, "cd34")) is None  # retrained weights: run again
+    assert finished(tmp_path, run_record(options, bag, "ab12")) == rep
+    assert finished(tmp_path, run_record(RunOptions(frontend="clear-ir", resize=0.25), bag, "ab12")) is None
+    assert finished(tmp_path, run_record(options, bag, "cd34")) is None  # retrained weights: run again
     with pytest.MonkeyPatch.context() as mp:  # other code: run again
         mp.setattr(bench_runs, "code_sha256", lambda: "0" * 64)
-        assert bench_runs.finished(tmp_path, bench_runs.run_record(options, bag, "ab12")) is None
+        assert finished(tmp_path, run_record(options, bag, "ab12")) is None
     (tmp_path / "report.json").write_text(json.dumps(rep | {"interrupted": True}))
-    assert bench_runs.finished(tmp_path, made) is None
+    assert finished(tmp_path, made) is None
 
 
 def test_source_hash_follows_python_sources_only(tmp_path):
     (tmp_path / "pkg" / "sub").mkdir(parents=True)
     (tmp_path / "pkg" / "a.py").write_text("x = 1\n")
     (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 2\n")
-    first = bench_runs.source_sha256([tmp_path / "pkg"])
+    first = source_sha256([tmp_path / "pkg"])
     (tmp_path / "pkg" / "notes.md").write_text("not code")
-    assert bench_runs.source_sha256([tmp_path / "pkg"]) == first
+    assert source_sha256([tmp_path / "pkg"]) == first
     (tmp_path / "pkg" / "sub" / "b.py").write_text("y = 3\n")
-    assert bench_runs.source_sha256([tmp_path / "pkg"]) != first
-    assert len(bench_runs.code_sha256()) == 64
+    assert source_sha256([tmp_path / "pkg"]) != first
+    assert len(code_sha256()) == 64
 
 
 def test_top_view_draws_each_estimate():
