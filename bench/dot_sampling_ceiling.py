@@ -23,6 +23,7 @@ from datasets.bag_reader import open_recording
 from datasets.camera import Camera
 from datasets.sim.truth import TruthReader
 from denoise.fill import depth_fill, gauss_fill
+from denoise.fusion import splat
 
 FILL_SIGMA = 3.5  # px at 640×480: half the dot spacing
 Z_TEST = 0.05  # a moved sample is kept where it lands within this share of the frame's own depth
@@ -31,22 +32,10 @@ Z_TEST = 0.05  # a moved sample is kept where it lands within this share of the 
 def moved_samples(camera: Camera, depth_j: np.ndarray, mask_j: np.ndarray, clean_j: np.ndarray,
                   depth_t: np.ndarray, T_t_j: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Frame j's dot samples moved into frame t: (value sums, counts, depth sums) images of frame t."""
-    h, w = depth_t.shape
     rows, cols = np.nonzero(mask_j & (depth_j > 0))
-    z = depth_j[rows, cols]
-    p = camera.backproject(np.stack([cols, rows], 1).astype(np.float64), z) @ T_t_j[:3, :3].T + T_t_j[:3, 3]
-    front = p[:, 2] > 1e-3
-    uv = camera.project(np.where(front[:, None], p, [0.0, 0.0, 1.0]))
-    c, r = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
-    keep = front & (c >= 0) & (c < w) & (r >= 0) & (r < h)
-    c, r, zt, v = c[keep], r[keep], p[keep, 2], clean_j[rows[keep], cols[keep]].astype(np.float64)
-    own = depth_t[r, c]
-    ok = (own > 0) & (np.abs(own - zt) <= Z_TEST * own)
-    values, counts, depths = (np.zeros((h, w), np.float64) for _ in range(3))
-    np.add.at(values, (r[ok], c[ok]), v[ok])
-    np.add.at(counts, (r[ok], c[ok]), 1.0)
-    np.add.at(depths, (r[ok], c[ok]), zt[ok])
-    return values, counts, depths
+    points = camera.backproject(np.stack([cols, rows], 1).astype(np.float64), depth_j[rows, cols])
+    return splat(points @ T_t_j[:3, :3].T + T_t_j[:3, 3], clean_j[rows, cols].astype(np.float64), camera, depth_t,
+                 Z_TEST)
 
 
 def sampled_frames(seq: Path, fill: str, frames_used: int):

@@ -127,7 +127,7 @@ class DotFusion(Denoiser):
         rows, cols = np.nonzero(peaks & (depth_m > 0))
         points = camera.backproject(np.stack([cols, rows], 1).astype(np.float64), depth_m[rows, cols])
         values = brightness[rows, cols].astype(np.float64)
-        if len(values):  # a dot's irradiance falls as 1/d² (DESIGN.md's dot model): undo it about the median depth
+        if len(values):  # a dot's irradiance falls as 1/d² (inverse square): undo it about the median depth
             z = depth_m[rows, cols]
             values = values * (z / np.median(z)) ** 2
             values = self._flattened(rows, cols, values, peaks.shape)
