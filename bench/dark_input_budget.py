@@ -49,7 +49,8 @@ def main() -> None:
     p.add_argument("sequences", nargs="+", type=Path)
     p.add_argument("--frames", type=int, default=10)
     args = p.parse_args()
-    print("| sequence | dot peaks | R² depth (1/d²) | R² albedo | R² both | left to noise and NIR/visible disparity |")
+    print("| sequence | dot peaks | R² depth (1/d²) | R² albedo | R² both "
+          "| left to noise and NIR/visible disparity |")
     print("| --- | --- | --- | --- | --- | --- |")
     for seq in args.sequences:
         ir, depth, albedo = peak_samples(seq, args.frames)

@@ -1,11 +1,11 @@
 """The ceiling of a denoiser that sees the scene only where the projector's dots land, on rendered sequences.
 
-Each frame's clean target is kept only at the pixels the projector lights (the simulator's dot mask) and the gaps are
-filled by normalised convolution (denoise.fill): `gauss` a plain Gaussian fill, `depth` the same inside depth layers,
-so the fill does not bleed across depth edges. `K` frames: the samples of the frame and the K - 1 before it, moved into the
-frame by the depth and the ground-truth poses and z-tested against its depth. The result feeds the SLAM in place of
-the preprocessing (the bench's oracle path) and bench.frame_match_truth's counts. Scoring only: the dot mask and the
-clean target exist only in the simulator.
+Each frame's clean target is kept only at the pixels the projector lights (the simulator's dot mask) and the gaps
+are filled by normalised convolution (denoise.fill): `gauss` a plain Gaussian fill, `depth` the same inside depth
+layers, so the fill does not bleed across depth edges. `K` frames: the samples of the frame and the K - 1 before it,
+moved into the frame by the depth and the ground-truth poses and z-tested against its depth. The result feeds the
+SLAM in place of the preprocessing (the bench's oracle path) and bench.frame_match_truth's counts. Scoring only: the
+dot mask and the clean target exist only in the simulator.
 
     python -m bench.dot_sampling_ceiling SEQ_DIR [SEQ_DIR ...] --out DIR [--variants gauss:1 depth:1 depth:5]
 """

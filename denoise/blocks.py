@@ -85,7 +85,7 @@ class DetailStream(nn.Module):
 class RefinementHead(nn.Sequential):
     """The final refinement block of both models: a 3×3 convolution with ReLU, a 1×1 convolution to one intensity
     channel, and a sigmoid so the output is an image in [0, 1]. As a residual head (`sigmoid=False`) it outputs
-    logits to add to a prior's, its last convolution starting at zero so the untrained model outputs the prior."""
+    a correction to add to a prior, its last convolution starting at zero so the untrained model outputs the prior."""
 
     def __init__(self, in_channels: int = 32, hidden: int = 16, sigmoid: bool = True):
         layers: list[nn.Module] = [conv3x3(in_channels, hidden), nn.ReLU(inplace=True), nn.Conv2d(hidden, 1, 1)]

@@ -13,12 +13,13 @@ memory-bound on a CPU: time grows more than MACs do. Measured side by side with 
 bench.denoise_latency --rounds 20`, 1 thread, on a shared 2-core machine at load ~3): CPU time 1174 vs 1118 ms,
 ratio 1.05 (1.045 per round); wall time ratio 1.06 per round. The budget is 1.1.
 
-With `prior` (a candidate, measured in docs/denoiser-dark.md and not shipped; denoise.prior for why) the network also sees the classical reconstruction of the
-frame as an input channel and predicts a residual on it: output = prior + head, the head's last convolution starting
-at zero, clamped to [0, 1] only outside training. A residual in logit space (sigmoid(logit(prior) + head)) trained
-into saturation: the dark frames' prior spans 0 to 1 (the dots' 1/d² falloff), a residual large enough to lift its
-dark parts pushed the whole frame to white, where the sigmoid passes no gradient (one epoch from the paper's
-weights answered every LL and ELL frame with 1.0). Without it (the shipped weights) it is the paper's one-frame, IR-only network above.
+With `prior` (a candidate, measured in docs/denoiser-dark.md and not shipped; denoise.prior for why) the network
+also sees the classical reconstruction of the frame as an input channel and predicts a residual on it: output =
+prior + head, the head's last convolution starting at zero, clamped to [0, 1] only outside training. A residual in
+logit space (sigmoid(logit(prior) + head)) trained into saturation: the dark frames' prior spans 0 to 1 (the dots'
+1/d² falloff), a residual large enough to lift its dark parts pushed the whole frame to white, where the sigmoid
+passes no gradient (one epoch from the paper's weights answered every LL and ELL frame with 1.0). Without it (the
+shipped weights) it is the paper's one-frame, IR-only network above.
 """
 from __future__ import annotations
 

@@ -4,11 +4,12 @@ filled inside depth layers.
 Why: the dots ride with the camera while the scene moves under them, so one frame samples the scene at the same
 image positions every time and a one-frame reconstruction "peak-locks" (its keypoints jump between dot positions).
 Samples from several frames, each moved to where its surface point is now, sample the scene densely at positions
-that move with it. Each sample's brightness is freed of the 1/d² falloff (by the aligned depth) and of its dot's
-own brightness (a running flat field of the projector). On the simulator's reserved SQ1 ELL, the clean target sampled at one frame's dots and filled is
-held still under monocular SLAM, and the samples of 5-10 frames moved by the true poses track (docs/denoiser-dark.md,
-`python -m bench.dot_sampling_ceiling`). Here the motion comes from the recording itself: point-to-plane ICP on the
-aligned depth (slam.depth_odometry), which the D455 computes from these very dots, so it holds in the dark.
+that move with it. Each sample's brightness is freed of the 1/d² falloff (by the aligned depth) and of its dot's own
+brightness (a running flat field of the projector). On the simulator's reserved SQ1 ELL, the clean target sampled at
+one frame's dots and filled is held still under monocular SLAM, and the samples of 5-10 frames moved by the true
+poses track (docs/denoiser-dark.md, `python -m bench.dot_sampling_ceiling`). Here the motion comes from the
+recording itself: point-to-plane ICP on the aligned depth (slam.depth_odometry), which the D455 computes from these
+very dots, so it holds in the dark.
 
 A frame without depth, or whose alignment fails, starts the history again from its own samples.
 """

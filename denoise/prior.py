@@ -3,15 +3,15 @@ module so it trains, exports to ONNX and runs inside the network.
 
 Why: in the dark a paired loss makes flat grey the safe answer, and a network that starts from nothing learns that
 first (on reserved ELL scenes the paper's architecture answers with about 7 grey levels). A network that outputs
-`sigmoid(logit(prior) + residual)` with its residual starting at zero outputs the classical image before it has
+`prior + residual` with its residual starting at zero outputs the classical image before it has
 learnt anything, and training can only move it from there.
 
 The reconstruction is `denoise.classical.remove_dots` written in torch ops: the grey opening (the image between the
 dots) where ambient light dominates, a normalised convolution of the dots' peak values (Knutsson & Westin 1993)
 where the dots dominate, blended by their local ratio. Two changes make it ONNX- and batch-friendly: square
 structuring elements instead of disks, and the envelope's brightness matched to the floor's by a mean over the lit
-pixels instead of a median; and the result is scaled to one mean brightness (PRIOR_MEAN). Kernel sizes are the 640×480 ones times `pixel_scale` (0.5 for the 320×240 frames that
-`slam run` feeds the learned denoisers).
+pixels instead of a median; and the result is scaled to one mean brightness (PRIOR_MEAN). Kernel sizes are the
+640×480 ones times `pixel_scale` (0.5 for the 320×240 frames that `slam run` feeds the learned denoisers).
 """
 from __future__ import annotations
 

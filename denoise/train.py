@@ -304,9 +304,9 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip, pairs)]
 
     if config.temporal_weight > 0:
-        train_set = TemporalCropDataset([s for q in train_sequences
-                                         for s in load_temporal_sources(q, config.every, exposure, config.image_scale, clip)],
-                                        config.crop, config.seed, config.augment, config.crops_per_frame)
+        sources = [s for q in train_sequences
+                   for s in load_temporal_sources(q, config.every, exposure, config.image_scale, clip)]
+        train_set = TemporalCropDataset(sources, config.crop, config.seed, config.augment, config.crops_per_frame)
     else:
         train_set = CropDataset(crop_sources(train_sequences), config.crop, config.seed, config.augment,
                                 config.crops_per_frame)

@@ -210,3 +210,21 @@ def test_report_carries_the_verdicts(tmp_path):
     assert fields(report(accuracy=False, interrupted=True))[1:3] == (None, True)
     md = report(still=0.9).to_markdown()
     assert "| verdict | held still" in md and "| mode | mono (auto: the recording has no depth aligned to IR1) |" in md
+
+
+def test_ir_fusion_on_a_recording_without_depth_says_it_fuses_nothing(tmp_path, capsys, ir_only_bag):
+    assert run(ir_only_bag, "--frontend", "ir-fusion", "--max-frames", "3", "--out", tmp_path / "f") == 0
+    assert "no depth stream: ir-fusion fuses no frames" in capsys.readouterr().err
+    assert json.loads((tmp_path / "f" / "report.json").read_text())["frontend"] == "ir-fusion"
+
+
+def test_ir_fusion_reads_depth_in_monocular_mode(tmp_path, monkeypatch):
+    from denoise.fusion import DotFusion
+
+    seen, fuse = [], DotFusion.denoise_view
+    monkeypatch.setattr(DotFusion, "denoise_view",
+                        lambda self, image, depth_m=None, camera=None: seen.append(depth_m is not None and
+                                                                                   (depth_m > 0).mean() > 0.5)
+                        or fuse(self, image, depth_m, camera))
+    assert run(SAMPLE, "--frontend", "ir-fusion", "--mode", "mono", "--max-frames", "3", "--out", tmp_path / "m") == 0
+    assert seen == [True, True, True]  # every frame came with its depth (metres, at the image's size)
