@@ -48,6 +48,7 @@ from denoise.loss_curve import write_loss_curve
 from denoise.temporal import temporal_consistency
 from denoise.train_data import (CropDataset, Sequence, TemporalCropDataset, load_colour_pairs, load_sources,
                                 load_temporal_sources)
+from denoise.sim_targets import SIM_TARGETS
 from denoise.train_model import PAIRED_MODELS, PAIRED_WORDS, PRIORS, starting_network
 from denoise.weights import MODELS, read_torch_file, save_weights
 from denoise.zero_dce import ZeroReferenceLoss
@@ -86,6 +87,7 @@ class TrainConfig:
     # of init_weights, else 1. More than init_weights takes: its first convolution widened (weights.with_input_frames)
     prior: str = "none"  # clear-ir: predict a residual on a prior: "classical" (ClearIRConfig.prior) or "fusion"
     # (ClearIRConfig.fused_input), candidates measured in docs/denoiser-dark.md; "none" trains the paper's network
+    sim_target: str = "colour"  # clear-ir/unet on simulator output: the target kind (denoise.sim_targets)
     pair_target: str | None = None  # clear-ir/unet on recordings in the emitter on/off mode (datasets.onoff_pairs):
     pair_input: str | None = None  # off|color and dark|lit|both; None: the off frames, both inputs
     teacher: str | None = None  # distil: the targets are this weights file's outputs on the inputs (denoise.distil)
@@ -224,6 +226,11 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
         raise InputError(f"--prior {config.prior}: one of {', '.join(PRIORS)}")
     if config.prior != "none" and config.model != "clear-ir":
         raise InputError(f"--prior {config.prior}: for clear-ir only (the U-Net is the paper's baseline)")
+    if config.sim_target not in SIM_TARGETS or (config.sim_target != "colour" and config.model not in PAIRED_MODELS):
+        raise InputError(f"--sim-target {config.sim_target}: one of {', '.join(SIM_TARGETS)}, for {PAIRED_WORDS} only")
+    if config.sim_target != "colour" and (config.temporal_weight > 0 or _pair_options(config).needs_off_frames):
+        raise InputError(f"--sim-target {config.sim_target}: replaces the colour-warp target, so it cannot be "
+                         "combined with --temporal-weight, --pair-target off or --pair-input dark|both")
     if config.prior == "fusion" and config.temporal_weight > 0:
         raise InputError("--prior fusion and --temporal-weight cannot be combined yet")
     if (config.input_frames or 1) > 1 and config.temporal_weight > 0:
@@ -296,7 +303,7 @@ def train(config: TrainConfig, train_sequences: list[Sequence], val_sequences: l
             return [s for q in sequences for s in load_colour_pairs(q, config.every, config.image_scale)]
         return [s for q in sequences
                 for s in load_sources(q, paired, config.every, exposure, config.image_scale, frames, clip, pairs,
-                                      fused=prior == "fusion")]
+                                      fused=prior == "fusion", sim_target=config.sim_target)]
 
     if config.temporal_weight > 0:
         sources = [s for q in train_sequences

@@ -18,6 +18,7 @@ from denoise.colour_models import COLOUR_PAIRED_MODELS
 from denoise.loss import LOSS_TERMS, DenoiseLossConfig, parse_loss_weights
 from denoise.perceptual import DEFAULT_EXTRACTOR, FEATURE_EXTRACTORS
 from denoise.train import TrainConfig, train
+from denoise.sim_targets import SIM_TARGETS
 from denoise.train_model import PRIORS
 from denoise.train_data import Sequence, split_by_sequence
 from denoise.weights import MODELS
@@ -73,6 +74,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "outputs it: classical (ir-classical's, from the frame alone) or fusion (ir-fusion's, "
                              "from the dots of the last frames moved by depth odometry; needs depth) "
                              "(candidates, docs/denoiser-dark.md); none: the paper's network")
+    parser.add_argument("--sim-target", choices=SIM_TARGETS, default="colour",
+                        help="clear-ir/unet on simulator output folders: the target is the colour frame warped into "
+                             "IR1 (colour, the paper's), the scene under even NIR light (nir), or that image's "
+                             "structure at the clean grey target's tone (nir-tone) (candidates, docs/denoiser-dark.md)")
     parser.add_argument("--pair-target", choices=PAIR_TARGETS, default=None,
                         help="clear-ir/unet, recordings in the emitter on/off mode: the target is the emitter-off "
                              "frames beside each emitter-on one (off) or its colour frame warped into IR1 (color); "
@@ -143,7 +148,9 @@ def _sequence(item: TrainingInput, lit_twins: Path | None = None) -> Sequence:
         with open_recording(item.recording) as again:
             return again.ground_truth
 
-    return Sequence(item.name, recording.rig, frames, ground_truth, str(item.recording), _lit_twin(item, lit_twins))
+    truth = item.recording.parent / "truth" if item.meta is not None else None
+    return Sequence(item.name, recording.rig, frames, ground_truth, str(item.recording), _lit_twin(item, lit_twins),
+                    truth)
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -166,7 +173,7 @@ def training_config(args: argparse.Namespace) -> TrainConfig:
         device=args.device, resume=args.resume, init_weights=args.init_weights, exposure_mean=args.exposure_mean,
         image_scale=args.image_scale, stop_after=args.stop_after,
         stop_after_minutes=args.stop_after_minutes, temporal_weight=args.temporal_weight,
-        input_frames=args.input_frames, prior=args.prior,
+        input_frames=args.input_frames, prior=args.prior, sim_target=args.sim_target,
         pair_target=args.pair_target, pair_input=args.pair_input, teacher=args.teacher,
         loss=DenoiseLossConfig(**weights, perceptual_extractor=args.perceptual,
                                perceptual_weights=args.perceptual_weights),

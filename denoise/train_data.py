@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Iterable
 
 import cv2
@@ -26,6 +27,7 @@ from datasets.trajectory import Trajectory
 from denoise.augment import AugmentConfig, crop_transform, warp_crop, warp_mask
 from denoise.exposure import exposure_gain
 from denoise.fusion_prior import fused_images, resized_view
+from denoise.sim_targets import retarget, truth_reader
 from denoise.temporal import pixel_grid, scene_flow
 
 MIN_VALID_FRACTION = 0.3  # a crop is redrawn (a few times) while less of it has a target
@@ -43,6 +45,7 @@ class Sequence:
     source: str = ""  # the recording's path, for errors (default: the name)
     lit_twin: Callable[[], Iterable[Frame]] | None = None  # the same path's frames with the lights on, whose
     # colour is the target of the paired colour models (llformer, cidnet: recipes/colour_pairs_data.sh)
+    truth: Path | None = None  # a simulator output's truth/ folder, for --sim-target (denoise.sim_targets)
 
     def __post_init__(self) -> None:
         self.source = self.source or self.name
@@ -112,17 +115,22 @@ def _fused_sources(streams: list, rig: Rig, every: int, exposure_mean: float | N
 
 def load_sources(sequence: Sequence, paired: bool, every: int = 1, exposure_mean: float | None = None,
                  image_scale: float = 1.0, input_frames: int = 1, exposure_clip: float | None = None,
-                 pairs: PairOptions = PairOptions(), fused: bool = False) -> list[CropSource]:
+                 pairs: PairOptions = PairOptions(), fused: bool = False,
+                 sim_target: str = "colour") -> list[CropSource]:
     """Crop sources of one sequence: training pairs when `paired` (datasets.onoff_pairs: on/off pairs of a recording
     in the emitter on/off mode, else IR1 input, warped colour target, mask), else the colour frames alone (the
     zero-reference training of Zero-DCE). `exposure_mean`: the model's input normalisation, whose gain is taken over
     each whole frame (denoise.exposure; the newest, for several). `image_scale`: every image area-resized by it
     first, as `slam run` resizes the frames it feeds the frontend (slam.frontends). `input_frames` > 1: each input
     is H×W×input_frames, the frame and the usable ones before it (of the same input kind). `fused`: each input is
-    H×W×2, the frame and `ir-fusion`'s image of it (the recording's depth needed)."""
+    H×W×2, the frame and `ir-fusion`'s image of it (the recording's depth needed). `sim_target`: the target kind
+    of denoise.sim_targets (a simulator recording's truth folder needed for any but "colour")."""
     if paired:
         streams = training_pair_streams(sequence.frames(), sequence.rig, sequence.source, sequence.name, pairs,
                                         1 if input_frames > 1 or fused else every)
+        if sim_target != "colour":
+            truth = truth_reader(sequence.truth, sequence.source, sim_target)
+            streams = [retarget(stream, truth, sim_target) for stream in streams]
         if fused:
             sources = _fused_sources(streams, sequence.rig, every, exposure_mean, image_scale, exposure_clip)
         elif input_frames > 1:

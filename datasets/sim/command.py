@@ -138,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
                                            "Gain Level": round(16 * sim.ir_exposure.gain)})
                 bag.write_ground_truth(frame.t, traj.poses[i])
                 truth.write(FrameTruth(i, frame.t, sim.clean, sim.dot_mask & emitter_on, sim.ir_emitter_off,
-                                       [MarkerInView(m, c) for m, c in sim.markers]))
+                                       [MarkerInView(m, c) for m, c in sim.markers], sim.clean_nir))
                 if i in preview_at:
                     preview_rows.append({"label": f"t={frame.t - T0:.1f}s", "ir": ir, "clean": sim.clean,
                                          "color": sim.color, "depth": sim.depth})

@@ -30,6 +30,7 @@ from datasets.sim.sensor import Exposure, auto_exposure, expected_dn, expose, no
 
 DOT_VISIBLE_DN = 4.0  # a pixel is in dot_mask when the dots add at least this much (noise-free, 8-bit levels)
 CLEAN_GAMMA = 2.2
+NIR_FLOOD = 0.5  # the NIR target's even light, as a share of what makes a white surface full scale: walls mid-bright
 MARKER_MIN_SIDE_PX = 14.0  # smaller markers are not "in view": nobody can decode them
 MARKER_MAX_VIEW_ANGLE_DEG = 70.0
 _DEFOCUS_LEVELS = (0.0, 0.5, 1.0, 2.0, 4.0)  # blur σ (px) of the pre-blurred layers that defocus blends between
@@ -45,6 +46,8 @@ class SimFrame:
 
     ir: H×W uint8 IR1 with the emitter on; ir_emitter_off: the same pose and exposure with the projector off;
     clean: H×W uint8 grey visible albedo in good light, no dots, no noise (gamma 2.2; the denoising target);
+    clean_nir: H×W uint8 NIR (850 nm) albedo under an even light of NIR_FLOOD, gamma 2.2: the scene as IR1 would see it in a flat NIR
+    flood, a target the dots can predict in the dark (their brightness is NIR albedo times the projector's light);
     dot_mask: H×W bool, pixels where projected dots are visible in IR1; color: H×W×3 uint8 RGB from the colour
     camera's own pose (IR-cut: no dots); depth: H×W uint16 millimetres aligned to IR1, 0 = no depth;
     markers: (id, 4×2 float32 corners in IR1 pixels, cv2.aruco order) of ArUco markers in view and unoccluded;
@@ -65,6 +68,7 @@ class SimFrame:
     ir_exposure: Exposure
     color_exposure: Exposure
     ir2: np.ndarray | None = None
+    clean_nir: np.ndarray | None = None
 
 
 @dataclass
@@ -176,6 +180,7 @@ class Renderer:
             ir=ir, ir_emitter_off=ir_off, clean=self._clean(view), dot_mask=dot_mask,
             color=color, depth=depth, markers=self._markers(T_ir1, view.prim), dot_irradiance=view.dot_irradiance,
             depth_true=depth_true, ir_exposure=exposure, color_exposure=color_exposure, ir2=ir2,
+            clean_nir=self._clean_nir(view),
         )
 
     # ------------------------------------------------------------------------------------------- projector
@@ -326,6 +331,12 @@ class Renderer:
         grey = _luma(view.surface.albedo).reshape(view.z.shape)
         encoded = 255.0 * np.clip(grey * view.room_light, 0, 1) ** np.float32(1 / CLEAN_GAMMA)
         return np.rint(encoded).astype(np.uint8)
+
+    @staticmethod
+    def _clean_nir(view: _IrView) -> np.ndarray:
+        """NIR albedo under even light, gamma-encoded like the clean target: no lamp shading, no dots, no noise."""
+        nir = view.surface.albedo[3].reshape(view.z.shape)
+        return np.rint(255.0 * np.clip(NIR_FLOOD * nir, 0, 1) ** np.float32(1 / CLEAN_GAMMA)).astype(np.uint8)
 
     def _depth(self, z: np.ndarray, radiance_on: np.ndarray, exposure: Exposure,
                rng: np.random.Generator) -> np.ndarray:

@@ -3,8 +3,8 @@
 These exist for training and scoring only. They live in a folder beside the bag, never in the bag, so nothing that
 reads a recording (`slam run`) can see them: a real D455 bag has no such folder.
 
-Layout of DIR/truth/: clean/NNNNNN.png, dots/NNNNNN.png (0/255), ir_off/NNNNNN.png, markers.jsonl (one JSON object per
-frame: index, t, markers [{id, corners [[x, y] × 4]}]).
+Layout of DIR/truth/: clean/NNNNNN.png, nir/NNNNNN.png (the NIR target; absent in older renders), dots/NNNNNN.png
+(0/255), ir_off/NNNNNN.png, markers.jsonl (one JSON object per frame: index, t, markers [{id, corners [[x, y] × 4]}]).
 """
 from __future__ import annotations
 
@@ -35,6 +35,7 @@ class FrameTruth:
     dot_mask: np.ndarray
     ir_emitter_off: np.ndarray
     markers: list[MarkerInView]
+    clean_nir: np.ndarray | None = None
 
 
 def _write_png(path: Path, image: np.ndarray) -> None:
@@ -50,13 +51,15 @@ class TruthWriter:
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
-        for sub in ("clean", "dots", "ir_off"):
+        for sub in ("clean", "nir", "dots", "ir_off"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         self._markers = open(self.root / "markers.jsonl", "w")
 
     def write(self, truth: FrameTruth) -> None:
         name = f"{truth.index:06d}.png"
         _write_png(self.root / "clean" / name, truth.clean)
+        if truth.clean_nir is not None:
+            _write_png(self.root / "nir" / name, truth.clean_nir)
         _write_png(self.root / "dots" / name, truth.dot_mask.astype(np.uint8) * 255)
         _write_png(self.root / "ir_off" / name, truth.ir_emitter_off)
         record = {
@@ -105,10 +108,15 @@ class TruthReader:
     def clean(self, index: int, shape: tuple[int, int] | None = None) -> np.ndarray:
         """The clean target alone (H×W uint8), for a benchmark's oracle preprocessing or a training view; resized
         (INTER_AREA) to `shape` (H, W) when given, e.g. that of a resized recording."""
-        clean = self._read("clean", index)
-        if shape is not None and clean.shape != tuple(shape):
-            clean = cv2.resize(clean, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
-        return clean
+        return _resized(self._read("clean", index), shape)
+
+    @property
+    def has_nir(self) -> bool:
+        return (self.root / "nir").is_dir() and any((self.root / "nir").iterdir())
+
+    def nir(self, index: int, shape: tuple[int, int] | None = None) -> np.ndarray:
+        """The NIR target (H×W uint8: NIR albedo under even light), resized like clean()."""
+        return _resized(self._read("nir", index), shape)
 
     def __getitem__(self, index: int) -> FrameTruth:
         if index not in self._records:
@@ -121,4 +129,11 @@ class TruthReader:
             dot_mask=self._read("dots", index) > 127,
             ir_emitter_off=self._read("ir_off", index),
             markers=[MarkerInView(m["id"], np.array(m["corners"], dtype=np.float32)) for m in r["markers"]],
+            clean_nir=self._read("nir", index) if (self.root / "nir" / f"{index:06d}.png").is_file() else None,
         )
+
+
+def _resized(image: np.ndarray, shape: tuple[int, int] | None) -> np.ndarray:
+    if shape is None or image.shape == tuple(shape):
+        return image
+    return cv2.resize(image, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
