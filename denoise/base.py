@@ -48,6 +48,7 @@ class Denoiser(ABC):
     name: ClassVar[str]
     input_stream: ClassVar[str] = "ir"  # which Frame image it consumes: "ir" or "color"
     uses_depth: ClassVar[bool] = False  # denoise_view reads the frame's depth (the recording must decode it)
+    without_depth: ClassVar[str] = ""  # for those that do: what they do with a frame that has none
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         image = self._checked(image)

@@ -46,6 +46,14 @@ class ClearIRConfig(UNetConfig):
 
 
 @dataclass(frozen=True)
+class ClearIRFusionConfig(ClearIRConfig):
+    """`clear-ir-fusion`: the same network on the frame and `ir-fusion`'s image of it, a residual on that image
+    (denoise.fusion_prior), trained toward the NIR target (denoise.sim_targets; docs/denoiser-dark.md)."""
+
+    fused_input: bool = True
+
+
+@dataclass(frozen=True)
 class ClearIRFastConfig(ClearIRConfig):
     """`clear-ir-fast`: the same network, narrower, distilled from the shipped CLEAR-IR (denoise.distil). The widths
     are the widest of the sweep in docs/denoiser-speed.md (`python -m bench.student_sweep`) under 40 ms a 320×240

@@ -60,6 +60,7 @@ class DotFusion(Denoiser):
 
     name = "ir-fusion"
     uses_depth = True
+    without_depth = "fuses no frames and fills each frame's own dots"
 
     def __init__(self, frames: int = FRAMES, carry: float = CARRY):
         self.frames = frames

@@ -10,6 +10,7 @@ with the same depth odometry as `slam run` (no simulator poses), so the network 
 """
 from __future__ import annotations
 
+import sys
 from typing import Iterable
 
 import cv2
@@ -17,7 +18,7 @@ import numpy as np
 import torch
 
 from datasets.camera import Camera
-from denoise.base import TorchDenoiser, to_grey
+from denoise.base import TorchDenoiser
 from denoise.fusion import DotFusion
 
 
@@ -43,29 +44,46 @@ def resized_view(ir: np.ndarray, depth_m: np.ndarray | None, scale: float) -> tu
 
 class FusionPriorDenoiser(TorchDenoiser):
     """A clear-ir network with `fused_input`, fed each frame with `ir-fusion`'s image of it as the last channel.
-    Keeps the fusion's history: call reset() where a new recording starts."""
+    Keeps the fusion's history: call reset() where a new recording starts. A frame without aligned depth (an image,
+    a recording without depth) goes to `one_frame` instead, the paper's one-frame network, with a one-line warning
+    the first time: without depth there are no fused samples, and the fused network was not trained without them."""
 
     uses_depth = True
+    without_depth = "fuses no frames: the paper's one-frame network (clear-ir) denoises each frame"
 
-    def __init__(self, name: str, model, device: str = "cpu", exposure_mean: float | None = None,
-                 exposure_clip: float | None = None):
+    def __init__(self, name: str, model, one_frame: TorchDenoiser, device: str = "cpu",
+                 exposure_mean: float | None = None, exposure_clip: float | None = None):
         super().__init__(name, model, device, exposure_mean=exposure_mean, exposure_clip=exposure_clip)
         self.fusion = DotFusion()
+        self.one_frame = one_frame
         self._fused: np.ndarray | None = None
+        self._warned = False
 
     def reset(self) -> None:
         super().reset()
         self.fusion.reset()
+        self.one_frame.reset()
 
     def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None) -> np.ndarray:
+        if depth_m is None or camera is None:
+            self.fusion.reset()  # the history is of frames before a gap in the depth: gone stale
+            return self(image)
         self._fused = self.fusion.denoise_view(self._checked(image), depth_m, camera)
         try:
             return self(image)
         finally:
             self._fused = None
 
+    def _denoise(self, image: np.ndarray) -> np.ndarray:
+        if self._fused is not None:
+            return super()._denoise(image)
+        if not self._warned:
+            self._warned = True
+            print(f"{self.name}: a frame without aligned depth: the paper's one-frame network ({self.one_frame.name}) "
+                  "denoises it", file=sys.stderr)
+        return self.one_frame(image)
+
     def _to_tensor(self, image: np.ndarray) -> torch.Tensor:
-        fused = self._fused if self._fused is not None else self.fusion(to_grey(image))
         x = super()._to_tensor(image)  # the frame, brought to the network's exposure
-        prior = torch.from_numpy(np.ascontiguousarray(fused)).to(self.device).float().div_(255.0)
+        prior = torch.from_numpy(np.ascontiguousarray(self._fused)).to(self.device).float().div_(255.0)
         return torch.cat([x, prior[None, None]], dim=1)

@@ -14,7 +14,7 @@ from denoise.fusion_prior import FusionPriorDenoiser
 from denoise.onnx_runtime import inference_model
 from denoise.weights import MODELS, default_weights_path, load_weights
 
-DENOISERS = ("clear-ir", "clear-ir-fast", "unet", "clahe", "retinex", "ir-classical", "ir-fusion", "zero-dce",
+DENOISERS = ("clear-ir", "clear-ir-fusion", "clear-ir-fast", "unet", "clahe", "retinex", "ir-classical", "ir-fusion", "zero-dce",
              "llformer", "cidnet", "raw")
 _CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "ir-fusion": DotFusion,
               "raw": Identity}
@@ -43,7 +43,8 @@ def make_denoiser(name: str, weights: str | Path | None = None, device: str = "c
                              input_stream="color")
     frames = model.config.input_frames
     if getattr(model.config, "fused_input", False):
-        return FusionPriorDenoiser(name, inference_model(model, name, frames + 1, device, backend), device,
+        return FusionPriorDenoiser(name, inference_model(model, name, frames + 1, device, backend),
+                                   make_denoiser("clear-ir", device=device, backend=backend), device,
                                    exposure_mean=model.config.exposure_mean, exposure_clip=model.config.exposure_clip)
     return TorchDenoiser(name, inference_model(model, name, frames, device, backend), device,
                          exposure_mean=model.config.exposure_mean, input_frames=frames,

@@ -34,6 +34,15 @@ def nir_tone(nir: np.ndarray, clean: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(n * local_clean / local_nir), 0, 255).astype(np.uint8)
 
 
+def check_sim_target(kind: str, paired_model: bool, paired_words: str, other_targets: bool) -> None:
+    """InputError for a --sim-target the model cannot take, or beside flags that choose another target."""
+    if kind not in SIM_TARGETS or (kind != "colour" and not paired_model):
+        raise InputError(f"--sim-target {kind}: one of {', '.join(SIM_TARGETS)}, for {paired_words} only")
+    if kind != "colour" and other_targets:
+        raise InputError(f"--sim-target {kind}: replaces the colour-warp target, so it cannot be combined with "
+                         "--temporal-weight, --pair-target off or --pair-input dark|both")
+
+
 def truth_reader(truth_dir: Path | None, source: str, kind: str) -> TruthReader:
     """The truth folder of a simulator recording that holds NIR targets; InputError naming the recording if not."""
     if truth_dir is None or not (truth_dir / "markers.jsonl").is_file():

@@ -48,7 +48,7 @@ from denoise.loss_curve import write_loss_curve
 from denoise.temporal import temporal_consistency
 from denoise.train_data import (CropDataset, Sequence, TemporalCropDataset, load_colour_pairs, load_sources,
                                 load_temporal_sources)
-from denoise.sim_targets import SIM_TARGETS
+from denoise.sim_targets import check_sim_target
 from denoise.train_model import PAIRED_MODELS, PAIRED_WORDS, PRIORS, starting_network
 from denoise.weights import MODELS, read_torch_file, save_weights
 from denoise.zero_dce import ZeroReferenceLoss
@@ -226,11 +226,8 @@ def _check(config: TrainConfig, train_sequences: list[Sequence], val_sequences: 
         raise InputError(f"--prior {config.prior}: one of {', '.join(PRIORS)}")
     if config.prior != "none" and config.model != "clear-ir":
         raise InputError(f"--prior {config.prior}: for clear-ir only (the U-Net is the paper's baseline)")
-    if config.sim_target not in SIM_TARGETS or (config.sim_target != "colour" and config.model not in PAIRED_MODELS):
-        raise InputError(f"--sim-target {config.sim_target}: one of {', '.join(SIM_TARGETS)}, for {PAIRED_WORDS} only")
-    if config.sim_target != "colour" and (config.temporal_weight > 0 or _pair_options(config).needs_off_frames):
-        raise InputError(f"--sim-target {config.sim_target}: replaces the colour-warp target, so it cannot be "
-                         "combined with --temporal-weight, --pair-target off or --pair-input dark|both")
+    check_sim_target(config.sim_target, config.model in PAIRED_MODELS, PAIRED_WORDS,
+                     config.temporal_weight > 0 or _pair_options(config).needs_off_frames)
     if config.prior == "fusion" and config.temporal_weight > 0:
         raise InputError("--prior fusion and --temporal-weight cannot be combined yet")
     if (config.input_frames or 1) > 1 and config.temporal_weight > 0:

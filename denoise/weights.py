@@ -13,7 +13,7 @@ from torch import nn
 from datasets.atomic import atomic_write_bytes
 from datasets.errors import InputError
 from denoise.cidnet import CIDNet, CIDNetConfig
-from denoise.clear_ir import ClearIR, ClearIRConfig, ClearIRFastConfig
+from denoise.clear_ir import ClearIR, ClearIRConfig, ClearIRFastConfig, ClearIRFusionConfig
 from denoise.llformer import LLFormer, LLFormerConfig
 from denoise.unet import UNet, UNetConfig
 from denoise.zero_dce import DCENet, DCENetConfig
@@ -24,12 +24,18 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 # model name -> (network class, its architecture config class)
 MODELS: dict[str, tuple[type[nn.Module], type]] = {
     "clear-ir": (ClearIR, ClearIRConfig),
+    "clear-ir-fusion": (ClearIR, ClearIRFusionConfig),  # a residual on ir-fusion's image (fused_input), NIR target
     "clear-ir-fast": (ClearIR, ClearIRFastConfig),
     "unet": (UNet, UNetConfig),
     "zero-dce": (DCENet, DCENetConfig),
     "llformer": (LLFormer, LLFormerConfig),
     "cidnet": (CIDNet, CIDNetConfig),
 }
+
+
+# a name whose files may hold weights saved under another model name of the same architecture: clear-ir-fusion is
+# trained as `slam train-denoiser --model clear-ir --prior fusion`, and its shipped file keeps the bytes training wrote
+SAVED_AS = {"clear-ir-fusion": ("clear-ir-fusion", "clear-ir")}
 
 
 def default_weights_path(name: str) -> Path:
@@ -83,8 +89,10 @@ def load_weights(path: str | Path, name: str) -> nn.Module:
     blob = read_torch_file(path, f"{name} weights file", f" (train one with `slam train-denoiser --model {name}`)")
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise InputError(f"{path}: not a {name} weights file written by `slam train-denoiser`")
-    if blob.get("model") != name:
+    if blob.get("model") not in SAVED_AS.get(name, (name,)):
         raise InputError(f"{path}: holds {blob.get('model')} weights, not {name}")
+    if name == "clear-ir-fusion" and not (blob.get("config") or {}).get("fused_input"):
+        raise InputError(f"{path}: not a network on ir-fusion's image (train one with --prior fusion): use clear-ir")
     model = build_model(name, blob.get("config"))
     try:
         model.load_state_dict(blob["state_dict"])

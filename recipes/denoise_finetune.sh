@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
-# The fine-tuned candidates (docs/denoiser-dark.md, docs/dark-frames.md): the shipped clear-ir weights fine-tuned on
-# half-size frames (as `slam run` feeds them), on the data of recipes/denoise_data.sh, lr 3e-4 on a 3-epoch cosine,
-# with the candidate's own flags:
+# The fine-tuned candidates (docs/denoiser-dark.md, docs/dark-frames.md): the shipped clear-ir weights (the paper's
+# network) fine-tuned on half-size frames (as `slam run` feeds them), on the data of recipes/denoise_data.sh, lr 3e-4
+# on a 3-epoch cosine, with the candidate's own flags:
+#   recipes/denoise_finetune.sh DATA RUNS clear-ir-fusion --prior fusion --sim-target nir --stop-after 1
+#                     the shipped clear-ir-fusion.pt: a residual on ir-fusion's image toward the NIR target, its first
+#                     epoch (recipes/clear_ir_fusion_install.sh copies it into denoise/weights/)
+#   recipes/denoise_finetune.sh DATA RUNS nir --sim-target nir          the NIR target, one frame
+#   recipes/denoise_finetune.sh DATA RUNS nir-tone --sim-target nir-tone   NIR structure at the grey target's tone
 #   recipes/denoise_finetune.sh DATA RUNS prior --prior classical       a residual on the classical prior
 #   recipes/denoise_finetune.sh DATA RUNS fusion --prior fusion --threads 2   a residual on ir-fusion's image
 #   recipes/denoise_finetune.sh DATA RUNS control                       the same fine-tune without it

@@ -34,6 +34,7 @@ class FrontendChoice:
 FRONTENDS: dict[str, FrontendChoice] = {c.name: c for c in (
     FrontendChoice("raw-ir", "raw", "ir"),
     FrontendChoice("clear-ir", "clear-ir", "ir", scale=0.5, flow_window=21),
+    FrontendChoice("clear-ir-fusion", "clear-ir-fusion", "ir", scale=0.5, flow_window=21),  # on ir-fusion's image
     FrontendChoice("clear-ir-fast", "clear-ir-fast", "ir", scale=0.5, flow_window=21),  # distilled (denoise.distil)
     FrontendChoice("unet", "unet", "ir", scale=0.5, flow_window=21),
     FrontendChoice("ir-classical", "ir-classical", "ir", flow_window=21),

@@ -189,8 +189,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
                    leave=leave_progress)
         wants_depth = options.mode == "rgbd" or denoiser.uses_depth  # a fusing denoiser reads depth in mono too
         if denoiser.uses_depth and "depth" not in rec.streams:
-            print(f"{bag}: no depth stream: {denoiser.name} fuses no frames and fills each frame's own dots",
-                  file=sys.stderr)
+            print(f"{bag}: no depth stream: {denoiser.name} {denoiser.without_depth}", file=sys.stderr)
         frames = rec.frames(depth=wants_depth, color=choice.stream == "color", ir2=False)
 
         def preprocess(work: FrameWork):

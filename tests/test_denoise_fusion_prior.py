@@ -53,8 +53,21 @@ def test_the_denoiser_feeds_the_network_the_fusion_of_the_recordings_frames(tmp_
         assert np.abs(out.astype(int) - expected).max() <= 1
     denoiser.reset()  # a new recording: the fusion's history goes with it
     assert not denoiser.fusion._history
-    ir = frames[0][0]
-    assert np.abs(denoiser(ir).astype(int) - DotFusion()(ir)).max() <= 1  # without depth: one frame's fill
+
+
+
+def test_a_frame_without_depth_goes_to_the_papers_one_frame_network_with_one_warning(tmp_path, capsys):
+    rig, frames = wall_with_box(3)
+    denoiser = make_denoiser("clear-ir", fusion_weights(tmp_path / "f.pt"), backend="torch")
+    paper = make_denoiser("clear-ir", backend="torch")  # the shipped one-frame network
+    ir, depth, _ = frames[0]
+    denoiser.denoise_view(ir, depth, rig.ir1)
+    assert denoiser.fusion._history
+    for image in (frames[1][0], frames[2][0]):
+        assert np.array_equal(denoiser.denoise_view(image, None, rig.ir1), paper(image))
+    assert not denoiser.fusion._history  # a gap in the depth ends the fused history
+    assert np.array_equal(denoiser(ir), paper(ir))  # an image alone: the same
+    assert capsys.readouterr().err.count("without aligned depth") == 1
 
 
 @pytest.mark.skipif(not onnxruntime_available(), reason="onnxruntime not installed")

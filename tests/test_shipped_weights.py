@@ -8,7 +8,7 @@ import pytest
 
 from datasets.errors import InputError
 from denoise.registry import make_denoiser
-from denoise.weights import MODELS, WEIGHTS_DIR, default_weights_path
+from denoise.weights import MODELS, WEIGHTS_DIR, default_weights_path, load_weights
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -104,3 +104,29 @@ def test_shipped_paired_colour_baselines_brighten_a_dim_frame_and_keep_its_struc
     assert out[:16].mean() > 1.3 * dim[:16].mean()  # lit like the lit twins it learnt from
     assert out[24:40, 40:56].mean() < out[:16].mean() - 20  # the object stays darker than the wall
     assert out[:16].std() < dim[:16].std()  # and the sensor noise is smoothed
+
+
+def test_clear_ir_fusion_is_a_network_on_ir_fusions_image_and_clear_ir_the_papers():
+    paper = load_weights(default_weights_path("clear-ir"), "clear-ir")
+    assert not paper.config.prior and not paper.config.fused_input and paper.config.input_frames == 1
+    assert load_weights(default_weights_path("clear-ir-fusion"), "clear-ir-fusion").config.fused_input
+    with pytest.raises(InputError, match="not a network on ir-fusion's image"):
+        load_weights(default_weights_path("clear-ir"), "clear-ir-fusion")
+
+
+def test_clear_ir_fusion_keeps_the_dark_scene_where_the_paper_network_goes_flat():
+    """On the bundled ELL sample, with its depth: the output's contrast, not flat grey (issue 23)."""
+    from datasets.bag_reader import open_recording
+    from denoise.fusion_prior import resized_view
+
+    bag = ROOT / "data" / "sample" / "test-office_sq1_ell" / "seq.bag"
+    fusion, paper = make_denoiser("clear-ir-fusion"), make_denoiser("clear-ir")
+    with open_recording(bag) as rec:
+        camera = rec.rig.ir1.scaled(0.5)
+        for i, frame in enumerate(rec.frames()):
+            ir, depth = resized_view(frame.ir, frame.depth.astype(np.float32) * rec.rig.depth_scale, 0.5)
+            ours, flat = fusion.denoise_view(ir, depth, camera), paper(ir)
+            if i == 12:
+                break
+    assert ours.std() > 2.5 * flat.std()
+    assert 40 < ours.mean() < 215  # not blown out or black either
