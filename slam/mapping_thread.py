@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import threading
 import time
+from array import array
 from collections.abc import Callable
 
 
@@ -62,7 +63,7 @@ class ConcurrentMapping:
 
     def _mapped(self, latency: dict[str, float]) -> None:
         for stage, ms in latency.items():
-            self._latency.setdefault(stage, []).append(ms)
+            self._latency.setdefault(stage, array("d")).append(ms)
             self._mapping_ms[stage] = self._mapping_ms.get(stage, 0.0) + ms
 
     def pop_mapping_latency(self) -> dict[str, float]:

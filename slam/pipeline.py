@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
+from array import array
 from dataclasses import replace
 from pathlib import Path
 
@@ -30,14 +31,14 @@ ORACLE_FRONTEND = "clean-oracle"  # `slam bench` only: the simulator's clean tar
 VOCABULARY_DIR = Path(__file__).resolve().parent / "vocabularies"  # shipped place-recognition vocabularies
 
 
-def stage_stats(samples: dict[str, list[float]]) -> dict[str, dict[str, float]]:
+def stage_stats(samples: dict[str, array | list[float]]) -> dict[str, dict[str, float]]:
     """Per stage: mean, median, p95 and std (std lets a benchmark pool several runs' latencies)."""
     return {k: {"mean": float(np.mean(v)), "median": float(np.median(v)), "p95": float(np.percentile(v, 95)),
                 "std": float(np.std(v))}
             for k, v in samples.items() if v}
 
 
-def chain_latency(chain: StageChain) -> dict[str, list[float]]:
+def chain_latency(chain: StageChain) -> dict[str, array]:
     """The stages' own work per frame (read: the recording's reading and decoding) and each one's wait for its
     input; queue_wait/track is the tracker's wait for extracted frames (threaded stages only)."""
     out = {"read": chain.times["source"].work_ms}
@@ -183,7 +184,7 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             from viz.rerun_log import RunLogger
 
             logger = RunLogger(options.rrd, camera, name=f"{bag.stem}_{options.frontend}")
-        latency: dict[str, list[float]] = {}
+        latency: dict[str, array] = {}  # stage -> every frame's ms, packed: a long run keeps them all
         init_frame, n, interrupted, wall_s = None, 0, False, 0.0
         bar = tqdm(total=total, desc=f"slam {options.frontend}", unit="frame", disable=None, file=sys.stderr,
                    leave=leave_progress)
@@ -211,12 +212,12 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
                     result = slam.process(work.frame.t, work.features,
                                           work.depth if options.mode == "rgbd" else None, work.clean)
                     t3 = time.perf_counter()
-                    latency.setdefault("track_total", []).append((t3 - t2) * 1e3)
+                    latency.setdefault("track_total", array("d")).append((t3 - t2) * 1e3)
                     mapped = slam.pop_mapping_latency()
                     for stage, ms in {**result.latency_ms, **mapped}.items():
-                        latency.setdefault(f"slam/{stage}", []).append(ms)
+                        latency.setdefault(f"slam/{stage}", array("d")).append(ms)
                     if any(stage in result.latency_ms for stage in TRACKER_STAGES):  # a frame the tracker worked on
-                        latency.setdefault("tracker", []).append(
+                        latency.setdefault("tracker", array("d")).append(
                             sum(result.latency_ms.get(s, 0.0) for s in TRACKER_STAGES))
                     if result.initialised and init_frame is None:
                         init_frame = n

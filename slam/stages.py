@@ -16,6 +16,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
+from array import array
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,10 +35,11 @@ class Stage:
 
 @dataclass
 class StageTimes:
-    """Per item, ms: the stage's own work, and how long it waited for its input (starved by the stage before)."""
+    """Per item, ms: the stage's own work, and how long it waited for its input (starved by the stage before).
+    Packed doubles (8 bytes a sample, a list's float 32): a long run keeps every item's sample."""
 
-    work_ms: list[float] = field(default_factory=list)
-    wait_ms: list[float] = field(default_factory=list)
+    work_ms: array = field(default_factory=lambda: array("d"))
+    wait_ms: array = field(default_factory=lambda: array("d"))
 
 
 class _Failure:
@@ -97,7 +99,7 @@ class StageChain:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._queues: list[_Queue] = []
-        self.consumer_wait_ms: list[float] = []  # how long the loop over the chain waited for each item
+        self.consumer_wait_ms = array("d")  # how long the loop over the chain waited for each item
 
     @property
     def dropped(self) -> int:

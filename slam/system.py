@@ -22,6 +22,8 @@ Making a map (slam/initialisation.py), keyframes (slam/keyframing.py) and runnin
 from __future__ import annotations
 
 import time
+from array import array
+
 import cv2
 import numpy as np
 
@@ -79,7 +81,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._last_inliers = 0  # pose inliers of the last tracked frame (0: none since (re)initialisation or loss)
         self._ref_kf: Keyframe | None = None
         self._last_kf_index = -1
-        self._latency: dict[str, list[float]] = {}
+        self._latency: dict[str, array] = {}  # stage -> every frame's ms, packed (a long run keeps them all)
         self._init_mapping(concurrent_mapping)
         self._loop_closed = False  # whether the last keyframe's mapping closed a loop
         self._n_lost = 0
@@ -139,7 +141,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         if result.state is TrackingState.LOST:
             self._n_lost += 1
         for stage, ms in result.latency_ms.items():
-            self._latency.setdefault(stage, []).append(ms)
+            self._latency.setdefault(stage, array("d")).append(ms)
         return result
 
     def finish(self) -> None:
@@ -156,7 +158,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
                                 self.config.stereo_baseline if self.mode == "rgbd" else None)
         result = bundle_adjust(self.map, self.K, kfs[1:], kfs[:1], rows, options)
         self._mapper.remove_outliers(result.outlier_rows)
-        self._latency.setdefault("global_ba", []).append((time.perf_counter() - t0) * 1e3)
+        self._latency.setdefault("global_ba", array("d")).append((time.perf_counter() - t0) * 1e3)
 
     def trajectory(self) -> Trajectory:
         """Every tracked frame (lost and not-yet-initialised frames omitted), following the current keyframes."""

@@ -90,3 +90,21 @@ def test_ctrl_c_in_the_loop_stops_an_endless_source_at_once():
                     raise KeyboardInterrupt
     assert time.perf_counter() - t0 < 2.0
     assert not any(t.name.startswith("stage-") and t.is_alive() for t in threading.enumerate())
+
+
+def test_a_long_run_keeps_each_items_timings_in_a_few_bytes():
+    """Every item's work and wait times are kept for the report's medians, so a 10-minute run at 30 Hz keeps
+    ~18,000 of each per stage: packed doubles, not a list's 32 bytes a float."""
+    import tracemalloc
+
+    n = 20000
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    with StageChain(range(n), [Stage("id", lambda x: x)], threaded=False) as chain:
+        for _ in chain:
+            pass
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    samples = len(chain.times["source"].work_ms) + len(chain.times["id"].work_ms)
+    assert samples == 2 * n + 1
+    assert grown / samples < 12  # 8 bytes a sample and the array's slack; a list of floats would cost 32
