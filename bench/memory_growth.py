@@ -40,12 +40,10 @@ class MemoryRun:
     map_points: int = 0
     wall_fps: float | None = None
 
-    def late_slope(self) -> float:
-        """MiB per minute over the second half of the samples (least squares): what is still growing at the end."""
-        s = np.array(self.samples[len(self.samples) // 2:])
-        if len(s) < 3:
-            return float("nan")
-        return float(np.polyfit(s[:, 0] / 60.0, s[:, 1], 1)[0])
+    def growth_per_100_frames(self) -> float:
+        """MiB per 100 frames between 10 % and 90 % of the run's time, the frames taken as evenly spread over it:
+        the growth while tracking, without the model loading before it or the final bundle adjustment after."""
+        return (self.rss_at(0.9) - self.rss_at(0.1)) / (0.8 * self.frames) * 100.0
 
     def rss_at(self, share: float) -> float:
         """RSS at `share` of the run's sampled time (MiB)."""
@@ -90,7 +88,7 @@ def measure(bag: Path, out: Path, mode: str, frames: int, frontend: str, interva
 
 def table(runs: list[MemoryRun]) -> str:
     """Per mode, each length's peak against the shortest's, and the RSS curve at 10 / 50 / 90 % of the run."""
-    rows = ["| mode | frames | peak RSS MiB | vs shortest | RSS at 10 / 50 / 90 % of the run | late growth MiB/min "
+    rows = ["| mode | frames | peak RSS MiB | vs shortest | RSS at 10 / 50 / 90 % of the run | MiB per 100 frames "
             "| keyframes | map points | wall fps |",
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for mode in dict.fromkeys(r.mode for r in runs):
@@ -99,7 +97,7 @@ def table(runs: list[MemoryRun]) -> str:
             curve = " / ".join(f"{r.rss_at(s):.0f}" for s in (0.1, 0.5, 0.9))
             fps = "-" if r.wall_fps is None else f"{r.wall_fps:.2f}"
             rows.append(f"| {mode} | {r.frames} | {r.peak_mib:.0f} | {r.peak_mib / mine[0].peak_mib - 1:+.1%} | "
-                        f"{curve} | {r.late_slope():+.1f} | {r.keyframes} | {r.map_points} | {fps} |")
+                        f"{curve} | {r.growth_per_100_frames():+.1f} | {r.keyframes} | {r.map_points} | {fps} |")
     return "\n".join(rows)
 
 
