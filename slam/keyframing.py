@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from frontend.features import Features
+from slam.config import SlamConfig
 from slam.geometry import backproject, transform
 from slam.local_mapping import triangulate_checked
 from slam.map import Keyframe
@@ -27,6 +28,23 @@ class FrameRecord:
     T_ref_cam: np.ndarray
     ref_scale: float
 
+
+
+# frame stamps are rounded (a 5 fps stream's intervals are 0.2 s give or take a microsecond): an interval counts as
+# reached this much before it, far less than a frame at any rate a camera runs
+STAMP_TOLERANCE_S = 1e-3
+
+
+def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig) -> bool:
+    """Whether a tracked frame `since_s` seconds after the last keyframe becomes one: its tracked points dropped below
+    a share of the reference keyframe's determined points, or the longest interval passed; never sooner than the
+    shortest interval. In seconds, so that one configuration serves every frame rate: at 30 Hz a dark frame tracks a
+    quarter of the reference's points even one frame after it (noisy matches, not an old reference), and a one-frame
+    minimum made nearly every frame a keyframe, too close to the last to triangulate from."""
+    c = config
+    if since_s < c.keyframe_min_interval_s - STAMP_TOLERANCE_S or n_inliers < c.keyframe_min_tracked:
+        return False
+    return n_inliers < c.keyframe_tracked_ratio * ref_tracked or since_s >= c.keyframe_max_interval_s - STAMP_TOLERANCE_S
 
 
 class Keyframing:
@@ -79,18 +97,13 @@ class Keyframing:
         young = free & ~made & (cand.kf_id > len(self.map.keyframes) - c.flow_candidate_keyframes)
         return cand.subset(np.flatnonzero(made)), X[made], cand.subset(np.flatnonzero(young))
 
-    def _need_keyframe(self, index: int, est: FrameEstimate) -> bool:
-        """ORB-SLAM's rule, simplified for synchronous mapping: tracked share below a ratio of the reference
-        keyframe's determined points, or too long since the last keyframe. A point is determined by two views in
+    def _need_keyframe(self, t: float, est: FrameEstimate) -> bool:
+        """ORB-SLAM's rule, simplified for synchronous mapping (keyframe_due). A point is determined by two views in
         monocular mode but by one with depth, so a fresh RGB-D keyframe's points count from the start (counting
-        only points seen twice left RGB-D with nothing to compare against: no keyframe until the 10-frame gap)."""
-        c = self.config
-        since = index - self._last_kf_index
-        if since < 1 or est.n_inliers < c.keyframe_min_tracked:
-            return False
+        only points seen twice left RGB-D with nothing to compare against: no keyframe until the longest interval)."""
         ref_pts = self.map.keyframe_points(self._ref_kf)
         ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
-        return est.n_inliers < c.keyframe_tracked_ratio * ref_tracked or since >= c.keyframe_max_gap
+        return keyframe_due(t - self._last_kf_t, est.n_inliers, ref_tracked, self.config)
 
     def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
                          est: FrameEstimate) -> None:
@@ -133,7 +146,7 @@ class Keyframing:
                                                       kp_depth[new]))
             self.map.add_points(kf, new, X)
         self._ref_kf = kf
-        self._last_kf_index = index
+        self._last_kf_t = t
         self._records.append(FrameRecord(t, kf.id, np.eye(4), kf.local_scale))
         inserted_ms = (time.perf_counter() - t0) * 1e3
         with_image = self._image is not None

@@ -78,7 +78,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._velocity: np.ndarray | None = None
         self._last_inliers = 0  # pose inliers of the last tracked frame (0: none since (re)initialisation or loss)
         self._ref_kf: Keyframe | None = None
-        self._last_kf_index = -1
+        self._last_kf_t = 0.0  # stamp of the last keyframe
         self._latency: dict[str, list[float]] = {}
         self._init_mapping(concurrent_mapping)
         self._loop_closed = False  # whether the last keyframe's mapping closed a loop
@@ -254,7 +254,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._last_index, self._last_t = index, kf.t
         self._velocity = None
         self._ref_kf = kf
-        self._last_kf_index = index
+        self._last_kf_t = kf.t
         self._records.append(FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
         self._tracks = self._keyframe_tracks(kf)
         self._candidates = self._new_candidates(kf, None) if self._image is not None else None
@@ -379,7 +379,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         if self._followed_at != index:  # posed without optical flow (depth odometry, or no image): nothing moved them
             self._candidates = None
         t0 = time.perf_counter()
-        make_kf = self._need_keyframe(index, est)
+        make_kf = self._need_keyframe(t, est)
         lat["keyframe_decision"] = (time.perf_counter() - t0) * 1e3
         loop_closed: bool | None = False
         if make_kf:  # the result has the tracked pose: mapping (maybe still running) refines the keyframe's
