@@ -20,8 +20,11 @@ class SlamConfig:
     min_tracked: int = 15  # inliers below this: the frame is LOST (ORB-SLAM's 30 assumes ~1000 keypoints a frame)
     local_map_keyframes: int = 10  # reference keyframe + its best covisible ones
     max_view_angle_deg: float = 60.0  # a point is not searched when seen this far off its mean viewing direction
-    # projector-fixed matches (slam/tracking.py): a keypoint matching one of the previous frame within this radius
+    # projector-fixed matches (slam/tracking.py): a keypoint matching one of the frame `fixed_pattern_interval_s`
+    # before within this radius (the frame before at 5 fps; at 30 Hz the scene moves under 2 px a frame, and comparing
+    # with the frame before marked most of it fixed), and optical flow drops tracks slower than that radius per interval
     fixed_pattern_px: float = 2.0
+    fixed_pattern_interval_s: float = 0.2
     fixed_pattern_share: float = 0.3  # still share of the PnP inliers above which the moved matches are tried alone
     fixed_pattern_min_inliers: int = 20  # PnP inliers the moved matches need to outvote the still ones
     # optical flow (slam/optical_flow.py), monocular: the last frame's map points followed into this one (in RGB-D

@@ -12,6 +12,7 @@ import numpy as np
 
 from frontend.features import Features
 from slam.config import SlamConfig
+from slam.frame_timing import reached
 from slam.geometry import backproject, transform
 from slam.local_mapping import triangulate_checked
 from slam.map import Keyframe
@@ -30,11 +31,6 @@ class FrameRecord:
 
 
 
-# frame stamps are rounded (a 5 fps stream's intervals are 0.2 s give or take a microsecond): an interval counts as
-# reached this much before it, far less than a frame at any rate a camera runs
-STAMP_TOLERANCE_S = 1e-3
-
-
 def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig) -> bool:
     """Whether a tracked frame `since_s` seconds after the last keyframe becomes one: its tracked points dropped below
     a share of the reference keyframe's determined points, or the longest interval passed; never sooner than the
@@ -42,9 +38,9 @@ def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamC
     quarter of the reference's points even one frame after it (noisy matches, not an old reference), and a one-frame
     minimum made nearly every frame a keyframe, too close to the last to triangulate from."""
     c = config
-    if since_s < c.keyframe_min_interval_s - STAMP_TOLERANCE_S or n_inliers < c.keyframe_min_tracked:
+    if not reached(since_s, c.keyframe_min_interval_s) or n_inliers < c.keyframe_min_tracked:
         return False
-    return n_inliers < c.keyframe_tracked_ratio * ref_tracked or since_s >= c.keyframe_max_interval_s - STAMP_TOLERANCE_S
+    return n_inliers < c.keyframe_tracked_ratio * ref_tracked or reached(since_s, c.keyframe_max_interval_s)
 
 
 class Keyframing:

@@ -9,8 +9,9 @@ integrates the gradients of the whole window, follows its 300 strongest keypoint
 position 73 times of 110 (median; 107 of 150 on SQ1 LL), in 4 ms. Points
 triangulated from descriptor matches along epipolar lines on such frames were mostly wrong, and wrong ones that pass
 the parallax test lie too near: each keyframe's new points pulled the monocular map in, and the next poses moved
-less, until the map had shrunk fifty-fold within ten keyframes. Tracks that keep their pixel (< fixed_pattern_px)
-are dropped: the projector's residue rides with the camera.
+less, until the map had shrunk fifty-fold within ten keyframes. Tracks that keep their pixel (moving slower than
+fixed_pattern_px per fixed_pattern_interval_s, slam/frame_timing.py) are dropped: the projector's residue rides with
+the camera.
 """
 from __future__ import annotations
 

@@ -33,6 +33,7 @@ from slam.bundle_adjustment import BundleOptions, bundle_adjust
 from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
 from slam.depth_odometry import DepthPyramid, align, depth_pyramid
+from slam.frame_timing import RecentFrames, share_of
 from slam.geometry import invert, rotation_angle
 from slam.initialisation import Initialisation, InitReference, LossAnchor
 from slam.keyframing import FrameRecord, Keyframing
@@ -87,7 +88,8 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._n_reinitialisations = 0
         self._n_depth_posed = 0
         self._last_index, self._last_t = -1, 0.0
-        self._previous_features: Features | None = None  # of the frame before, for image-fixed keypoints
+        self._earlier_features: RecentFrames[Features] = RecentFrames(config.fixed_pattern_interval_s)  # for
+        # image-fixed keypoints
         self._previous_image: np.ndarray | None = None  # of the frame before, for optical flow
         self._image: np.ndarray | None = None  # of this frame
         self._tracks: PointTracks | None = None  # where the last tracked frame saw its map points
@@ -133,7 +135,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
                 result.latency_ms["depth_pyramid"] = pyramid_ms
         else:
             result = self._relocalise(index, t, features, kp_depth)
-        self._previous_features = features
+        self._earlier_features.add(t, features)
         self._previous_image, self._image = self._image, None
         self._depth_pyramid, self._pyramid = self._pyramid, None
         if result.state is TrackingState.LOST:
@@ -284,8 +286,8 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         T_pred = self._last_T @ self._velocity if moving else self._last_T
         lat: dict[str, float] = {}
         t0 = time.perf_counter()
-        fixed = None if self._previous_features is None else image_fixed_keypoints(
-            self._previous_features, features, self.matcher, c.fixed_pattern_px)
+        earlier = self._earlier_features.before(t)
+        fixed = None if earlier is None else image_fixed_keypoints(earlier, features, self.matcher, c.fixed_pattern_px)
         lat["image_fixed"] = (time.perf_counter() - t0) * 1e3
         T_depth_predicted = self._depth_odometry(index, t, T_pred, lat)
         est_predicted = None
@@ -294,7 +296,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
             lat.update(est_predicted.latency_ms)
             if est_predicted.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
                 return self._accept(index, t, features, kp_depth, est_predicted, lat, relocalised=False)
-        est = self._follow(index, features, fixed, lat)
+        est = self._follow(index, t, features, fixed, lat)
         if est is None or est.n_inliers < c.flow_min_share * self._last_inliers:  # the descriptors, as without images
             described = self._tracker.track(features, T_pred, self._ref_kf, c.search_radius if moving else
                                             c.search_radius_no_motion, image_fixed=fixed,
@@ -322,10 +324,11 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
             est = max(agreeing, key=lambda e: e.n_inliers)
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
 
-    def _follow(self, index: int, features: Features, fixed: np.ndarray | None,
+    def _follow(self, index: int, t: float, features: Features, fixed: np.ndarray | None,
                 lat: dict[str, float]) -> FrameEstimate | None:
         """The pose from the last frame's map points followed by optical flow, which also moves the candidates on
-        (None without both images, after a gap in tracking, or when too few points agree)."""
+        (None without both images, after a gap in tracking, or when too few points agree). A track must move as
+        fast as the fixed-pattern radius per interval: 2 px a frame at 5 fps, a third of a pixel at 30 Hz."""
         if self._image is None or self._previous_image is None or self._tracks is None \
                 or self._last_index != index - 1:
             return None
@@ -336,8 +339,8 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
                                                    c.flow_max_points, (self.camera.width, self.camera.height)))
         n = len(tracks)
         uv, keep = follow(self._previous_image, self._image, np.concatenate([tracks.uv, cand.uv]),
-                          c.flow_window, c.flow_levels, c.flow_max_forward_backward_px, c.fixed_pattern_px,
-                          c.flow_image_scale)
+                          c.flow_window, c.flow_levels, c.flow_max_forward_backward_px,
+                          c.fixed_pattern_px * share_of(t - self._last_t, c.fixed_pattern_interval_s), c.flow_image_scale)
         moved = np.flatnonzero(keep[n:])
         self._candidates = Candidates(uv[n:][moved], cand.kf_id[moved], cand.keypoint[moved])
         self._followed_at = index
