@@ -43,7 +43,8 @@ class SlamConfig:
     flow_descriptor_share: float = 0.2  # a flow-posed keyframe triangulates descriptor matches too while the
     # descriptors also match at least this share of the flow-posed frames' points (a running mean: clean frames ~0.34,
     # denoised dark ones ~0.0), else it triangulates the followed candidates only
-    flow_descriptor_smoothing: float = 0.3  # weight of the newest frame in that running mean
+    flow_descriptor_smoothing: float = 0.3  # weight of the newest frame in that running mean, per this long (the
+    flow_descriptor_smoothing_s: float = 0.2  # 5 fps frame; a 30 Hz frame weighs 0.058: frame_timing.weight_over)
 
     # keyframe decision
     # (in seconds, not frames: at 30 Hz a one-frame minimum made every dark frame a keyframe, with too little parallax

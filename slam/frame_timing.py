@@ -26,6 +26,14 @@ def share_of(dt_s: float, interval_s: float) -> float:
     return 1.0 if reached(dt_s, interval_s) else max(dt_s, 0.0) / interval_s
 
 
+def weight_over(weight: float, dt_s: float, interval_s: float) -> float:
+    """The weight a running mean gives its newest frame, `weight` per `interval_s`, for a frame `dt_s` long: exactly
+    `weight` at that interval, 1 - (1 - weight)^(dt/interval) otherwise (the same decay per second at any rate)."""
+    if abs(dt_s - interval_s) <= STAMP_TOLERANCE_S:
+        return weight
+    return 1.0 - (1.0 - weight) ** (max(dt_s, 0.0) / interval_s)
+
+
 class RecentFrames(Generic[Item]):
     """What the last frames left (their features), to compare a frame with the newest one at least `interval_s`
     older: the frame before at 5 fps, six back at 30 Hz. Until a frame is that old, the oldest kept."""

@@ -33,7 +33,7 @@ from slam.bundle_adjustment import BundleOptions, bundle_adjust
 from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
 from slam.depth_odometry import DepthPyramid, align, depth_pyramid
-from slam.frame_timing import RecentFrames, share_of
+from slam.frame_timing import RecentFrames, share_of, weight_over
 from slam.geometry import invert, rotation_angle
 from slam.initialisation import Initialisation, InitReference, LossAnchor
 from slam.keyframing import FrameRecord, Keyframing
@@ -374,10 +374,11 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._n_depth_posed += est.from_depth
         self._last_T = est.T_world_cam
         self._last_inliers = est.n_inliers
-        self._last_index, self._last_t = index, t
+        previous_t, (self._last_index, self._last_t) = self._last_t, (index, t)
         self._tracks = est.tracks(features)
         if est.followed is not None and est.n_inliers:
-            a = self.config.flow_descriptor_smoothing
+            c = self.config
+            a = weight_over(c.flow_descriptor_smoothing, t - previous_t, c.flow_descriptor_smoothing_s)
             self._descriptor_share += a * (len(est.keypoints) / est.n_inliers - self._descriptor_share)
         if self._followed_at != index:  # posed without optical flow (depth odometry, or no image): nothing moved them
             self._candidates = None

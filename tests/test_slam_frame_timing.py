@@ -1,7 +1,7 @@
 """Per-second thresholds: the frame an image-fixed test compares with, and a per-interval motion scaled to a frame."""
 import numpy as np
 
-from slam.frame_timing import RecentFrames, reached, share_of
+from slam.frame_timing import RecentFrames, reached, share_of, weight_over
 
 
 def stream(rate_hz: float, n: int) -> np.ndarray:
@@ -39,3 +39,10 @@ def test_a_motion_per_interval_is_scaled_to_the_frame_and_kept_exactly_at_5_fps(
     assert np.isclose(2.0 * share_of(1 / 30, 0.2), 1 / 3)
     assert share_of(-1.0, 0.2) == 0.0
     assert reached(1.9995, 2.0) and not reached(1.99, 2.0)
+
+
+def test_a_running_mean_decays_as_fast_per_second_at_30_hz_as_at_5_fps():
+    assert weight_over(0.3, 0.2000004, 0.2) == 0.3
+    w = weight_over(0.3, 1 / 30, 0.2)
+    assert np.isclose(1 - (1 - w) ** 6, 0.3)  # six 30 Hz frames weigh what one 5 fps frame did
+    assert np.isclose(weight_over(0.3, 0.4, 0.2), 1 - 0.7**2)
