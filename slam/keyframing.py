@@ -34,9 +34,10 @@ class FrameRecord:
 def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig) -> bool:
     """Whether a tracked frame `since_s` seconds after the last keyframe becomes one: its tracked points dropped below
     a share of the reference keyframe's determined points, or the longest interval passed; never sooner than the
-    shortest interval. In seconds, so that one configuration serves every frame rate: at 30 Hz a dark frame tracks under
-    the ratio of the reference's points even one frame after it (median 0.69 on FB ELL: few matches, not an old
-    reference), and a one-frame minimum made nearly every frame a keyframe, too close to the last to triangulate from."""
+    shortest interval. In seconds, so that one configuration serves every frame rate: at 30 Hz a dark frame tracks
+    under the ratio of the reference's points even one frame after it (median 0.69 on FB ELL: few matches, not an
+    old reference), and a one-frame minimum made nearly every frame a keyframe, too close to the last to triangulate
+    from."""
     c = config
     if not reached(since_s, c.keyframe_min_interval_s) or n_inliers < c.keyframe_min_tracked:
         return False
