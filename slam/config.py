@@ -50,7 +50,8 @@ class SlamConfig:
     # (in seconds, not frames: at 30 Hz a one-frame minimum made every dark frame a keyframe, with too little parallax
     # between them to triangulate; docs/robustness.md "Keyframes at 30 Hz". At 5 fps they are one and ten frames)
     keyframe_tracked_ratio: float = 0.8  # new keyframe when tracked points drop below this share of the reference's
-    keyframe_min_interval_s: float = 0.2  # but not sooner after the last (ORB-SLAM's min frames, scaled by the rate)
+    keyframe_min_interval_s: float = 0.2  # but not sooner after the last (ORB-SLAM's min frames, scaled by the rate;
+    # monocular only: an RGB-D keyframe's points come from its depth, and with it SQ1 30 Hz RGB-D went 1.9 -> 17 %)
     keyframe_max_interval_s: float = 2.0  # and at the latest this long after it
     keyframe_min_tracked: int = 15
 

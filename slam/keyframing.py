@@ -31,15 +31,16 @@ class FrameRecord:
 
 
 
-def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig) -> bool:
+def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig,
+                 needs_parallax: bool = True) -> bool:
     """Whether a tracked frame `since_s` seconds after the last keyframe becomes one: its tracked points dropped below
     a share of the reference keyframe's determined points, or the longest interval passed; never sooner than the
     shortest interval. In seconds, so that one configuration serves every frame rate: at 30 Hz a dark frame tracks
     under the ratio of the reference's points even one frame after it (median 0.69 on FB ELL: few matches, not an
     old reference), and a one-frame minimum made nearly every frame a keyframe, too close to the last to triangulate
-    from."""
+    from. `needs_parallax` False (RGB-D: the points come from the depth) lifts the shortest interval."""
     c = config
-    if not reached(since_s, c.keyframe_min_interval_s) or n_inliers < c.keyframe_min_tracked:
+    if (needs_parallax and not reached(since_s, c.keyframe_min_interval_s)) or n_inliers < c.keyframe_min_tracked:
         return False
     return n_inliers < c.keyframe_tracked_ratio * ref_tracked or reached(since_s, c.keyframe_max_interval_s)
 
@@ -100,7 +101,7 @@ class Keyframing:
         only points seen twice left RGB-D with nothing to compare against: no keyframe until the longest interval)."""
         ref_pts = self.map.keyframe_points(self._ref_kf)
         ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
-        return keyframe_due(t - self._last_kf_t, est.n_inliers, ref_tracked, self.config)
+        return keyframe_due(t - self._last_kf_t, est.n_inliers, ref_tracked, self.config, self.mode == "mono")
 
     def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
                          est: FrameEstimate) -> None:
