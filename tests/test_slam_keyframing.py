@@ -27,7 +27,8 @@ def test_same_seconds_give_the_same_decision_at_5_and_30_hz(n_inliers, ref_track
 
 def test_no_keyframe_sooner_than_the_shortest_interval_however_few_points_are_tracked():
     """At 30 Hz a dark frame tracks under 0.8 of the reference's points one frame after it: that alone made
-    nearly every frame a keyframe. The 5 Hz stream's first frame after a keyframe (0.2 s) may still be one, as before."""
+    nearly every frame a keyframe. The 5 Hz stream's first frame after a keyframe (0.2 s) may still be one, as
+    before."""
     assert not keyframe_due(1 / 30, 20, 80, CONFIG)
     assert not keyframe_due(5 / 30, 20, 80, CONFIG)
     assert keyframe_due(6 / 30, 20, 80, CONFIG)
