@@ -20,8 +20,11 @@ class SlamConfig:
     min_tracked: int = 15  # inliers below this: the frame is LOST (ORB-SLAM's 30 assumes ~1000 keypoints a frame)
     local_map_keyframes: int = 10  # reference keyframe + its best covisible ones
     max_view_angle_deg: float = 60.0  # a point is not searched when seen this far off its mean viewing direction
-    # projector-fixed matches (slam/tracking.py): a keypoint matching one of the previous frame within this radius
+    # projector-fixed matches (slam/tracking.py): a keypoint matching one of the frame `fixed_pattern_interval_s`
+    # before within this radius (the frame before at 5 fps; at 30 Hz the scene moves under 2 px a frame, and comparing
+    # with the frame before marked most of it fixed), and optical flow drops tracks slower than that radius per interval
     fixed_pattern_px: float = 2.0
+    fixed_pattern_interval_s: float = 0.2
     fixed_pattern_share: float = 0.3  # still share of the PnP inliers above which the moved matches are tried alone
     fixed_pattern_min_inliers: int = 20  # PnP inliers the moved matches need to outvote the still ones
     # optical flow (slam/optical_flow.py), monocular: the last frame's map points followed into this one (in RGB-D
@@ -40,11 +43,16 @@ class SlamConfig:
     flow_descriptor_share: float = 0.2  # a flow-posed keyframe triangulates descriptor matches too while the
     # descriptors also match at least this share of the flow-posed frames' points (a running mean: clean frames ~0.34,
     # denoised dark ones ~0.0), else it triangulates the followed candidates only
-    flow_descriptor_smoothing: float = 0.3  # weight of the newest frame in that running mean
+    flow_descriptor_smoothing: float = 0.3  # weight of the newest frame in that running mean, per this long (the
+    flow_descriptor_smoothing_s: float = 0.2  # 5 fps frame; a 30 Hz frame weighs 0.058: frame_timing.weight_over)
 
     # keyframe decision
+    # (in seconds, not frames: at 30 Hz a one-frame minimum made every dark frame a keyframe, with too little parallax
+    # between them to triangulate; docs/robustness.md "Keyframes at 30 Hz". At 5 fps they are one and ten frames)
     keyframe_tracked_ratio: float = 0.8  # new keyframe when tracked points drop below this share of the reference's
-    keyframe_max_gap: int = 10  # or after this many frames
+    keyframe_min_interval_s: float = 0.2  # but not sooner after the last (ORB-SLAM's min frames, scaled by the rate;
+    # monocular only: an RGB-D keyframe's points come from its depth, and with it SQ1 30 Hz RGB-D went 1.9 -> 17 %)
+    keyframe_max_interval_s: float = 2.0  # and at the latest this long after it
     keyframe_min_tracked: int = 15
 
     # monocular initialisation
