@@ -39,8 +39,8 @@ from denoise.weights import MODELS, default_weights_path
 from slam.cli import name_file_pairs, option_words
 from viz.report_format import json_safe
 
-METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "clear-ir-fusion", "clear-ir-fast", "zero-dce",
-           "llformer", "cidnet")
+METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "clear-ir-fusion", "clear-ir-fast",
+           "zero-dce", "llformer", "cidnet")
 QUICK_FRAMES, QUICK_ROUNDS = 1, 3
 REPO = Path(__file__).resolve().parents[1]
 

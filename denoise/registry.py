@@ -14,8 +14,8 @@ from denoise.fusion_prior import FusionPriorDenoiser
 from denoise.onnx_runtime import inference_model
 from denoise.weights import MODELS, default_weights_path, load_weights
 
-DENOISERS = ("clear-ir", "clear-ir-fusion", "clear-ir-fast", "unet", "clahe", "retinex", "ir-classical", "ir-fusion", "zero-dce",
-             "llformer", "cidnet", "raw")
+DENOISERS = ("clear-ir", "clear-ir-fusion", "clear-ir-fast", "unet", "clahe", "retinex", "ir-classical", "ir-fusion",
+             "zero-dce", "llformer", "cidnet", "raw")
 _CLASSICAL = {"clahe": Clahe, "retinex": Retinex, "ir-classical": IRClassical, "ir-fusion": DotFusion,
               "raw": Identity}
 

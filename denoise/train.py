@@ -45,10 +45,10 @@ from denoise.colour_models import COLOUR_PAIRED_MODELS
 from denoise.distil import CACHE as TEACHER_CACHE, check_distillation, with_teacher_targets
 from denoise.loss import DenoiseLoss, DenoiseLossConfig
 from denoise.loss_curve import write_loss_curve
+from denoise.sim_targets import check_sim_target
 from denoise.temporal import temporal_consistency
 from denoise.train_data import (CropDataset, Sequence, TemporalCropDataset, load_colour_pairs, load_sources,
                                 load_temporal_sources)
-from denoise.sim_targets import check_sim_target
 from denoise.train_model import PAIRED_MODELS, PAIRED_WORDS, PRIORS, starting_network
 from denoise.weights import MODELS, read_torch_file, save_weights
 from denoise.zero_dce import ZeroReferenceLoss

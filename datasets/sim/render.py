@@ -46,8 +46,9 @@ class SimFrame:
 
     ir: H×W uint8 IR1 with the emitter on; ir_emitter_off: the same pose and exposure with the projector off;
     clean: H×W uint8 grey visible albedo in good light, no dots, no noise (gamma 2.2; the denoising target);
-    clean_nir: H×W uint8 NIR (850 nm) albedo under an even light of NIR_FLOOD, gamma 2.2: the scene as IR1 would see it in a flat NIR
-    flood, a target the dots can predict in the dark (their brightness is NIR albedo times the projector's light);
+    clean_nir: H×W uint8 NIR (850 nm) albedo under an even light of NIR_FLOOD, gamma 2.2: the scene as IR1 would see
+    it in a flat NIR flood, a target the dots can predict in the dark (their brightness is NIR albedo times the
+    projector's light);
     dot_mask: H×W bool, pixels where projected dots are visible in IR1; color: H×W×3 uint8 RGB from the colour
     camera's own pose (IR-cut: no dots); depth: H×W uint16 millimetres aligned to IR1, 0 = no depth;
     markers: (id, 4×2 float32 corners in IR1 pixels, cv2.aruco order) of ArUco markers in view and unoccluded;
