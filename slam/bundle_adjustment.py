@@ -14,6 +14,7 @@ import numpy as np
 
 from slam.geometry import invert
 from slam.map import Map
+from slam.structure_only import refine_points
 
 POINT_KEY_OFFSET = 1 << 32  # integer keys (< 2^53) survive gtsam.utilities' float key vectors
 CHI2_2D, CHI2_3D = 5.991, 7.815
@@ -49,11 +50,17 @@ def _gather(map_: Map, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return uv, depth
 
 
+def _poses_of(map_: Map, kfs: np.ndarray) -> np.ndarray:
+    """T_world_cam of each of `kfs` (N×4×4), stacked once per distinct keyframe."""
+    ids, index = np.unique(kfs, return_inverse=True)
+    return np.stack([map_.keyframes[k].T_world_cam for k in ids])[index]
+
+
 def _chi2(map_: Map, K: np.ndarray, rows: np.ndarray, uv: np.ndarray, depth: np.ndarray, options: BundleOptions,
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-row whitened squared error, its χ² gate (2 or 3 dof) and the point depth in the observing camera."""
     kfs = map_.obs_kf[rows]
-    T_cw = invert(np.stack([map_.keyframes[k].T_world_cam for k in kfs]))
+    T_cw = invert(_poses_of(map_, kfs))
     X = map_.points.position[map_.obs_point[rows]]
     Xc = np.einsum("nij,nj->ni", T_cw[:, :3, :3], X) + T_cw[:, :3, 3]
     z = Xc[:, 2]
@@ -93,6 +100,9 @@ def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarra
     empty = BundleResult(len(window), 0, 0, 0.0, 0.0, np.zeros(0, np.int64))
     if len(rows) == 0:
         return empty
+
+    if len(window) == 0:  # every pose held (RGB-D, posed by depth): one small problem per point
+        return _structure_only(map_, K, rows, uv, depth, pts, kfs, options)
 
     huber = gtsam.noiseModel.mEstimator.Huber.Create(np.sqrt(CHI2_2D))
     mono_noise = gtsam.noiseModel.Robust.Create(huber, gtsam.noiseModel.Isotropic.Sigma(2, options.sigma))
@@ -136,3 +146,18 @@ def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarra
     chi2, gate, z = _chi2(map_, K, rows, uv, depth, options)
     outliers = rows[(chi2 > gate) | (z <= 0)]
     return BundleResult(len(window), len(point_ids), len(rows), error_before, graph.error(result), outliers)
+
+
+def _structure_only(map_: Map, K: np.ndarray, rows: np.ndarray, uv: np.ndarray, depth: np.ndarray, pts: np.ndarray,
+                    kfs: np.ndarray, options: BundleOptions) -> BundleResult:
+    """The window's points refined with every keyframe pose fixed (slam/structure_only.py)."""
+    point_ids, point_of_obs = np.unique(pts, return_inverse=True)
+    T_world_cam = _poses_of(map_, kfs)
+    map_.points.position[point_ids], cost_before, cost_after = refine_points(
+        T_world_cam, point_of_obs, map_.points.position[point_ids], uv, depth, K, options.sigma,
+        options.stereo_baseline, options.iterations)
+    map_.version += 1
+    chi2, gate, z = _chi2(map_, K, rows, uv, depth, options)
+    outliers = rows[(chi2 > gate) | (z <= 0)]
+    return BundleResult(0, len(point_ids), len(rows), cost_before, cost_after, outliers)
+

@@ -165,11 +165,12 @@ class Map:
             return
         rows = self.observation_rows(old)
         target = new[np.searchsorted(old, self.obs_point[rows])]
-        live = np.flatnonzero(self.obs_alive)
-        span = np.int64(len(self.points) + 1)
-        existing = self.obs_kf[live] * span + self.obs_point[live]
-        key = self.obs_kf[rows] * span + target
-        clash = np.isin(key, existing)
+        kfs = self.obs_kf[rows]
+        clash = np.zeros(len(rows), bool)
+        for k in np.unique(kfs):  # the keyframe already observes the survivor (its point ids are its live rows)
+            m = kfs == k
+            clash[m] = np.isin(target[m], self.keyframes[k].point_ids)
+        key = kfs * np.int64(len(self.points) + 1) + target
         _, first_of_key = np.unique(key, return_index=True)
         repeated = np.ones(len(rows), bool)
         repeated[first_of_key] = False
