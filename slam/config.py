@@ -54,6 +54,12 @@ class SlamConfig:
     # monocular only: an RGB-D keyframe's points come from its depth, and with it SQ1 30 Hz RGB-D went 1.9 -> 17 %)
     keyframe_max_interval_s: float = 2.0  # and at the latest this long after it
     keyframe_min_tracked: int = 15
+    # keyframe culling (ORB-SLAM's): a keyframe goes when this share of its points is seen by this many others.
+    # RGB-D maps only: in a monocular map a culled view leaves two-view points under-determined, and on the synthetic
+    # SQ2 with an 8 % focal error the loops mid-lap went undetected (ATE 0.06 -> 0.19 m)
+    keyframe_culling: bool = True
+    cull_redundant_share: float = 0.9
+    cull_min_observers: int = 3
 
     # monocular initialisation
     init_min_features: int = 100

@@ -139,7 +139,7 @@ class Initialisation:
         # epipolar lines too, as ORB-SLAM's local mapping does with the first two keyframes, or the next frame finds
         # too few of them to track
         self._mapper.triangulate_with(kf1, kf0)
-        self._records.append(FrameRecord(kf0.t, kf0.id, np.eye(4), 1.0))
+        self._record(FrameRecord(kf0.t, kf0.id, np.eye(4), 1.0))
         self._add_to_database(kf0)
         self._start_tracking(kf1, index)
         self._add_to_database(kf1)
@@ -183,7 +183,7 @@ class Initialisation:
         if self._database is not None:
             ids, _ = self._database.query(self.vocabulary.bow(features.descriptors), top=n)
         else:  # no place recognition: the most recent keyframes are the likeliest places
-            ids = np.arange(len(self.map.keyframes) - 1, -1, -1)[:n]
+            ids = np.flatnonzero(self.map.kf_alive)[::-1][:n]
         found = self._tracker.relocalise(features, [self.map.keyframes[i] for i in ids])
         lat = {"relocalise": (time.perf_counter() - t0) * 1e3}
         if found is not None:

@@ -13,7 +13,8 @@ import numpy as np
 from frontend.features import Features
 from slam.config import SlamConfig
 from slam.frame_timing import reached
-from slam.geometry import backproject, transform
+from slam.geometry import backproject, invert, transform
+from slam.keyframe_culling import cull_keyframes
 from slam.local_mapping import triangulate_checked
 from slam.map import Keyframe
 from slam.optical_flow import Candidates, PointTracks
@@ -145,7 +146,7 @@ class Keyframing:
             self.map.add_points(kf, new, X)
         self._ref_kf = kf
         self._last_kf_t = t
-        self._records.append(FrameRecord(t, kf.id, np.eye(4), kf.local_scale))
+        self._record(FrameRecord(t, kf.id, np.eye(4), kf.local_scale))
         inserted_ms = (time.perf_counter() - t0) * 1e3
         with_image = self._image is not None
         self._map_keyframe(lambda: self._local_mapping(kf, epipolar, young, image_fixed, with_image, inserted_ms))
@@ -157,6 +158,10 @@ class Keyframing:
         (slam/mapping_thread.py)."""
         t0 = time.perf_counter()
         lat = {f"mapping_{k}": v for k, v in self._mapper.process_keyframe(kf, epipolar=epipolar).items()}
+        t_cull = time.perf_counter()
+        if self.config.keyframe_culling and self.mode == "rgbd":
+            self._cull_keyframes(kf)
+        lat["mapping_cull_keyframes"] = (time.perf_counter() - t_cull) * 1e3
         if with_image:
             self._candidates = self._new_candidates(kf, young, image_fixed)
         self._add_to_database(kf)
@@ -166,19 +171,50 @@ class Keyframing:
         if self._loop_closed:
             self._after_map_moved()
         self._last_T = kf.T_world_cam.copy()
+        if self.map.needs_compaction():  # no point id is held outside the map here: the tracks are re-read below
+            self.map.compact()
         self._tracks = self._keyframe_tracks(kf)
         lat["mapping"] = inserted_ms + (t1 - t0) * 1e3
         lat["loop"] = (time.perf_counter() - t1) * 1e3
         return lat
 
+    def _record(self, record: FrameRecord) -> None:
+        """Keep a tracked frame's pose, indexed by its reference keyframe (for re-basing it if that one is culled)."""
+        self._records_of.setdefault(record.ref_kf, []).append(len(self._records))
+        self._records.append(record)
+
+    def _record_pose(self, record: FrameRecord) -> np.ndarray:
+        """T_world_cam of a recorded frame, following its reference keyframe (and that keyframe's scale)."""
+        kf = self.map.keyframes[record.ref_kf]
+        rel = record.T_ref_cam.copy()
+        rel[:3, 3] *= kf.local_scale / record.ref_scale
+        return kf.T_world_cam @ rel
+
+    def _cull_keyframes(self, kf: Keyframe) -> None:
+        """Cull kf's redundant covisible keyframes, except the first (the gauge), the newest ones (optical-flow
+        candidates refer to their keypoints) and those of loops; their frames move to the parent keyframe."""
+        c = self.config
+        n = len(self.map.keyframes)
+        protected = {0, *range(max(n - 1 - c.flow_candidate_keyframes, 0), n)}
+        if self._loops is not None:
+            protected |= {k for lc in self._loops.loops for k in (lc.match_kf, lc.query_kf)}
+        culled = cull_keyframes(self.map, kf, protected, c.cull_min_observers, c.cull_redundant_share,
+                                1 if self.mode == "rgbd" else 2)
+        for gone in culled:
+            parent = self.map.keyframes[gone.parent_id]
+            for i in self._records_of.pop(gone.kf_id, []):
+                r = self._records[i]
+                T_parent_cam = invert(parent.T_world_cam) @ self._record_pose(r)
+                self._records[i] = FrameRecord(r.t, parent.id, T_parent_cam, parent.local_scale)
+                self._records_of.setdefault(parent.id, []).append(i)
+            if self._database is not None:
+                self._database.remove(gone.kf_id)
+        self._n_culled += len(culled)
+
     def _after_map_moved(self) -> None:
         """Keep the motion model's last pose on the (moved) current reference keyframe's frame."""
         if self._last_T is not None and self._records:
-            r = self._records[-1]
-            kf = self.map.keyframes[r.ref_kf]
-            rel = r.T_ref_cam.copy()
-            rel[:3, 3] *= kf.local_scale / r.ref_scale
-            self._last_T = kf.T_world_cam @ rel
+            self._last_T = self._record_pose(self._records[-1])
 
     def _add_to_database(self, kf: Keyframe) -> None:
         if self._database is not None:

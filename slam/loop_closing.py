@@ -159,7 +159,7 @@ class LoopCloser:
         loop = LoopClosure(query_kf, match_kf, S_match_query.copy(), n_inliers, False, external)
         self.loops.append(loop)
         poses = np.stack([k.T_world_cam for k in self.map.keyframes])
-        step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)
+        step = np.linalg.norm(np.diff(poses[self.map.kf_alive, :3, 3], axis=0), axis=1)
         unit = float(np.median(step)) if len(step) and np.median(step) > 0 else 1.0
         if self._correct(poses, unit, [loop], trusted=False):
             return loop
@@ -171,12 +171,16 @@ class LoopCloser:
 
     def _correct(self, poses: np.ndarray, unit: float, new: list[LoopClosure], trusted: bool) -> bool:
         """Optimise the pose graph with the accepted loops and `new` ones; if the new ones are kept, apply it."""
-        kfs = self.map.keyframes
-        odometry = [PoseGraphEdge(k - 1, k, relative(poses[k - 1], poses[k])) for k in range(1, len(kfs))]
+        # the graph's nodes are the keyframes not culled, in order; loops' keyframes are never culled
+        alive = np.flatnonzero(self.map.kf_alive)
+        node = np.full(len(poses), -1)
+        node[alive] = np.arange(len(alive))
+        poses = poses[alive]
+        odometry = [PoseGraphEdge(n - 1, n, relative(poses[n - 1], poses[n])) for n in range(1, len(alive))]
         kept = [lc for lc in self.loops if lc.accepted]
-        edges = [PoseGraphEdge(lc.match_kf, lc.query_kf, relative(poses[lc.match_kf], poses[lc.query_kf]))
-                 for lc in kept]
-        edges += [PoseGraphEdge(lc.match_kf, lc.query_kf, lc.T_match_query) for lc in new]
+        edges = [PoseGraphEdge(node[lc.match_kf], node[lc.query_kf],
+                               relative(poses[node[lc.match_kf]], poses[node[lc.query_kf]])) for lc in kept]
+        edges += [PoseGraphEdge(node[lc.match_kf], node[lc.query_kf], lc.T_match_query) for lc in new]
         result = optimise_pose_graph(poses, odometry, edges, self.similarity_mode, self.pose_graph_options,
                                      length_unit=unit,
                                      trusted_loops=tuple(range(len(kept), len(edges))) if trusted else ())
@@ -187,7 +191,7 @@ class LoopCloser:
         for lc in new:
             lc.accepted = True
         self._waiting = []
-        self._apply(result.S_world_node)
+        self._apply(alive, node, result.S_world_node)
         return True
 
     def _consistent_group(self, loop: LoopClosure, poses: np.ndarray, unit: float) -> list[LoopClosure]:
@@ -197,13 +201,14 @@ class LoopCloser:
         adjacency = consistency_graph(measured, poses, self.similarity_mode, unit, self.consistency_options)
         return [candidates[i] for i in maximum_clique(adjacency, containing=len(candidates) - 1)]
 
-    def _apply(self, S_world_kf: np.ndarray) -> None:
-        """Move keyframes to their optimised poses; points ride along with their reference keyframes."""
-        kfs = self.map.keyframes
+    def _apply(self, kf_ids: np.ndarray, node: np.ndarray, S_world_kf: np.ndarray) -> None:
+        """Move keyframes `kf_ids` (pose-graph nodes `node[kf_id]`) to their optimised poses; points ride along with
+        their reference keyframes."""
+        kfs = [self.map.keyframes[k] for k in kf_ids]
         T_old_inv = invert(np.stack([k.T_world_cam for k in kfs]))
         P = self.map.points
         alive = np.flatnonzero(P.alive)
-        ref = P.ref_kf[alive]
+        ref = node[P.ref_kf[alive]]
         X_ref = np.einsum("nij,nj->ni", T_old_inv[ref, :3, :3], P.position[alive]) + T_old_inv[ref, :3, 3]
         P.position[alive] = np.einsum("nij,nj->ni", S_world_kf[ref, :3, :3], X_ref) + S_world_kf[ref, :3, 3]
         normal = np.einsum("nij,nj->ni", S_world_kf[ref, :3, :3] @ T_old_inv[ref, :3, :3], P.normal[alive])

@@ -2,7 +2,8 @@
 
 A keyframe keeps its features and, per keypoint, the id of the map point it observes (-1 for none); the observation
 table (keyframe, point, keypoint) is the same information indexed the other way, for covisibility and bundle
-adjustment. Removed points and observations are flagged dead, never compacted, so ids stay stable.
+adjustment. Removed points and observations are flagged dead, so ids stay stable between compactions, which drop them
+once they outnumber the live ones (a long run's memory then follows the map, not the recording).
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ class Keyframe:
     depth: np.ndarray | None = None
     local_scale: float = 1.0
     pose_from_depth: bool = False  # tracked by depth odometry: bundle adjustment holds the pose
+    culled: bool = False  # redundant and taken out of the map (slam/keyframe_culling.py); its id stays taken
 
     @property
     def centre(self) -> np.ndarray:
@@ -76,6 +78,7 @@ class Map:
         self.obs_point = np.zeros(0, np.int64)
         self.obs_kp = np.zeros(0, np.int64)
         self.obs_alive = np.zeros(0, bool)
+        self.kf_alive = np.zeros(0, bool)  # per keyframe id: not culled
         self.version = 0  # bumped whenever poses or points move, so trackers refresh cached local maps
 
     # ---- building --------------------------------------------------------------------------------------------
@@ -84,6 +87,7 @@ class Map:
         kf = Keyframe(len(self.keyframes), frame_index, t, T_world_cam.copy(), features,
                       np.full(len(features), -1, np.int64), depth, pose_from_depth=pose_from_depth)
         self.keyframes.append(kf)
+        self.kf_alive = np.append(self.kf_alive, True)
         return kf
 
     def add_observations(self, kf: Keyframe, kp: np.ndarray, point_ids: np.ndarray) -> None:
@@ -153,6 +157,47 @@ class Map:
             return
         self.remove_observation_rows(self.observation_rows(point_ids))
         self.points.alive[point_ids] = False
+
+    def cull_keyframe(self, kf_id: int, parent_id: int) -> np.ndarray:
+        """Take a redundant keyframe out: its observations go, the points it was the reference of ride along with
+        `parent_id` from now on, and its features are released (what makes a long run's memory bounded). Returns the
+        points it observed, for the caller to drop those left under-determined."""
+        kf = self.keyframes[kf_id]
+        seen = self.keyframe_points(kf)
+        rows = self.observation_rows(seen)
+        self.remove_observation_rows(rows[self.obs_kf[rows] == kf_id])
+        self.points.ref_kf[self.points.ref_kf == kf_id] = parent_id
+        kf.culled = True
+        kf.features = Features.empty(kf.features.dim, kf.features.binary, kf.features.image_size)
+        kf.point_ids, kf.depth = np.zeros(0, np.int64), None
+        self.kf_alive[kf_id] = False
+        self.version += 1
+        return seen
+
+    def needs_compaction(self) -> bool:
+        """Whether dead points or observation rows outnumber the live ones (compacting then is amortised O(1))."""
+        n_alive, n_obs_alive = int(self.points.alive.sum()), int(self.obs_alive.sum())
+        return len(self.points) > 2 * n_alive + 1000 or len(self.obs_alive) > 2 * n_obs_alive + 1000
+
+    def compact(self) -> np.ndarray:
+        """Drop dead points and observation rows, renumbering the points; returns old id -> new id (-1: dropped).
+        Point ids held outside the map are stale afterwards, so call it only where none are (slam/keyframing.py
+        compacts at the end of a keyframe's mapping, before the tracker's state is re-read from the keyframe)."""
+        P = self.points
+        alive = np.flatnonzero(P.alive)
+        remap = np.full(len(P), -1, np.int64)
+        remap[alive] = np.arange(len(alive))
+        for name in ("position", "descriptor", "normal", "n_visible", "n_found", "n_obs", "ref_kf", "first_kf",
+                     "alive"):
+            setattr(P, name, getattr(P, name)[alive])
+        live = self.obs_alive & (remap[self.obs_point] >= 0)
+        self.obs_kf, self.obs_kp = self.obs_kf[live], self.obs_kp[live]
+        self.obs_point, self.obs_alive = remap[self.obs_point[live]], self.obs_alive[live]
+        for kf in self.keyframes:
+            if len(kf.point_ids):
+                kf.point_ids = np.where(kf.point_ids >= 0, remap[np.maximum(kf.point_ids, 0)], -1)
+        self.version += 1
+        return remap
 
     def fuse_points(self, old: np.ndarray, new: np.ndarray) -> None:
         """Replace points `old[i]` by `new[i]` everywhere (duplicates of the same landmark, e.g. across a loop)."""

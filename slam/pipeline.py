@@ -252,7 +252,8 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
         report = RunReport(
             bag=str(bag), frontend=options.frontend if truth is None else ORACLE_FRONTEND, features=options.features,
             mode=options.mode, mode_choice=mode_choice, image_scale=scale, frames=n,
-            tracked=stats.n_tracked, keyframes=stats.n_keyframes, map_points=stats.n_map_points,
+            tracked=stats.n_tracked, keyframes=stats.n_keyframes, keyframes_culled=stats.n_keyframes_culled,
+            map_points=stats.n_map_points,
             initialised_at_frame=init_frame, lost=stats.n_lost, relocalisations=stats.n_relocalisations,
             reinitialisations=stats.n_reinitialisations, init_failure=slam.init_failure if init_frame is None else "",
             loops_accepted=stats.n_loops_accepted, loops_rejected=stats.n_loops_rejected, loop_closure=loop_state,

@@ -23,6 +23,11 @@ class KeyframeDatabase:
         self._vectors = np.vstack([self._vectors, bow[None].astype(np.float32)])
         self._ids = np.append(self._ids, kf_id)
 
+    def remove(self, kf_id: int) -> None:
+        """Forget a culled keyframe: it is never proposed again."""
+        keep = self._ids != kf_id
+        self._vectors, self._ids = self._vectors[keep], self._ids[keep]
+
     def vector(self, kf_id: int) -> np.ndarray:
         return self._vectors[np.searchsorted(self._ids, kf_id)]
 

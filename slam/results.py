@@ -66,3 +66,4 @@ class SlamStats:
     initialised_at: float | None
     latency: dict[str, StageLatency]
     n_depth_posed: int = 0  # tracked frames whose pose came from depth odometry (RGB-D)
+    n_keyframes_culled: int = 0  # keyframes taken out as redundant (n_keyframes counts those left)

@@ -69,6 +69,7 @@ class RunReport:
     loops_rejected: int
     loop_closure: str  # "on", or why it is off
     interrupted: bool
+    keyframes_culled: int = 0  # taken out as redundant (`keyframes` counts those left)
     reinitialisations: int = 0  # mapping restarted after a loss that relocalisation could not mend
     init_failure: str = ""  # DNI: why the last initialisation attempt failed (too few keypoints, matches, parallax)
     image_scale: float = 1.0  # images resized by this before preprocessing (--resize or the frontend's default)
@@ -155,7 +156,7 @@ class RunReport:
                    [f"| frames dropped (the camera outran the run) | {self.frames_dropped} |"]),
                  f"| initialisation | {self._initialisation()} |",
                  f"| tracked | {self.tracked} ({self.tracked_share:.1%}) |",
-                 f"| keyframes / map points | {self.keyframes} / {self.map_points} |",
+                 f"| keyframes (culled) / map points | {self.keyframes} ({self.keyframes_culled}) / {self.map_points} |",
                  f"| lost / relocalised / re-initialised | {self.lost} / {self.relocalisations} / "
                  f"{self.reinitialisations} |",
                  f"| loop closure | {self.loop_closure}: {self.loops_accepted} accepted, {self.loops_rejected} rejected |",

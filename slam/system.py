@@ -76,6 +76,8 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self.init_failure = "no frames yet"
         self._frame_index = 0
         self._records: list[FrameRecord] = []
+        self._records_of: dict[int, list[int]] = {}  # reference keyframe id -> indices into _records
+        self._n_culled = 0
         self._init_ref: InitReference | None = None
         self._last_T: np.ndarray | None = None
         self._velocity: np.ndarray | None = None
@@ -154,7 +156,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         if not any(lc.accepted for lc in self._loops.loops):
             return
         t0 = time.perf_counter()
-        kfs = np.arange(len(self.map.keyframes))
+        kfs = np.flatnonzero(self.map.kf_alive)
         rows = self.map.observation_rows(self.map.alive_points())
         options = BundleOptions(self.config.pixel_sigma, self.config.global_ba_iterations,
                                 self.config.stereo_baseline if self.mode == "rgbd" else None)
@@ -167,19 +169,14 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._join_mapping()
         if not self._records:
             return Trajectory(np.zeros(0), np.zeros((0, 4, 4)))
-        poses = []
-        for r in self._records:
-            kf = self.map.keyframes[r.ref_kf]
-            rel = r.T_ref_cam.copy()
-            rel[:3, 3] *= kf.local_scale / r.ref_scale
-            poses.append(kf.T_world_cam @ rel)
+        poses = [self._record_pose(r) for r in self._records]
         return Trajectory(np.array([r.t for r in self._records]), np.stack(poses))
 
     def keyframe_trajectory(self) -> Trajectory:
         self._join_mapping()
         if self.map is None or not self.map.keyframes:
             return Trajectory(np.zeros(0), np.zeros((0, 4, 4)))
-        kfs = sorted(self.map.keyframes, key=lambda k: k.t)
+        kfs = sorted((k for k in self.map.keyframes if not k.culled), key=lambda k: k.t)
         return Trajectory(np.array([k.t for k in kfs]), np.stack([k.T_world_cam for k in kfs]))
 
     def map_points(self) -> np.ndarray:
@@ -204,6 +201,9 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         n = len(self.map.keyframes)
         if not (0 <= match_kf < n and 0 <= query_kf < n) or match_kf == query_kf:
             raise InputError(f"slam: loop constraint between keyframes {match_kf} and {query_kf}; the map has {n}")
+        culled = [k for k in (match_kf, query_kf) if self.map.keyframes[k].culled]
+        if culled:
+            raise InputError(f"slam: loop constraint on keyframe {culled[0]}, which was culled as redundant")
         loop = self._loops.add_loop(match_kf, query_kf, np.asarray(T_match_query, np.float64), 0, external=True)
         self._after_map_moved()
         return loop
@@ -217,7 +217,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         return SlamStats(
             n_frames=self._frame_index, n_tracked=len(self._records), n_lost=self._n_lost,
             n_relocalisations=self._n_relocalisations, n_reinitialisations=self._n_reinitialisations,
-            n_keyframes=len(self.map.keyframes) if self.map else 0,
+            n_keyframes=int(self.map.kf_alive.sum()) if self.map else 0, n_keyframes_culled=self._n_culled,
             n_map_points=int(self.map.points.alive.sum()) if self.map else 0,
             n_loops_accepted=sum(lc.accepted for lc in loops), n_loops_rejected=sum(not lc.accepted for lc in loops),
             initialised_at=self._initialised_at, latency=lat, n_depth_posed=self._n_depth_posed)
@@ -259,7 +259,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._velocity = None
         self._ref_kf = kf
         self._last_kf_t = kf.t
-        self._records.append(FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
+        self._record(FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
         self._tracks = self._keyframe_tracks(kf)
         self._candidates = self._new_candidates(kf, None) if self._image is not None else None
         self._followed_at = index
@@ -393,7 +393,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
             loop_closed = None if self._pending is not None else self._loop_closed
         else:
             ref = self._ref_kf
-            self._records.append(FrameRecord(t, ref.id, invert(ref.T_world_cam) @ est.T_world_cam, ref.local_scale))
+            self._record(FrameRecord(t, ref.id, invert(ref.T_world_cam) @ est.T_world_cam, ref.local_scale))
         return TrackingResult(t, est.T_world_cam.copy(), TrackingState.OK, est.n_matches, est.n_inliers, make_kf,
                               relocalised=relocalised, loop_closed=loop_closed, latency_ms=lat)
 

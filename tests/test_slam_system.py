@@ -74,7 +74,8 @@ def test_monocular_sq1_initialises_and_tracks_the_whole_lap(world):
     assert slam.map_points().shape == (st.n_map_points, 3)
     tracker_ms = sum(st.latency[s].mean_ms for s in TRACKER_STAGES if s in st.latency)
     assert tracker_ms < 30
-    assert sum(r.is_keyframe for r in results) == st.n_keyframes - 1  # all but the initialisation reference
+    # all but the initialisation reference, culled or not
+    assert sum(r.is_keyframe for r in results) == st.n_keyframes + st.n_keyframes_culled - 1
 
 
 def test_monocular_initialisation_also_triangulates_along_epipolar_lines(world):
@@ -218,6 +219,7 @@ def test_false_loops_are_rejected(drifting_sq2):
     slam, gt, _ = copy.deepcopy(drifting_sq2[0])
     before = ate(gt, slam.trajectory(), "sim3").stats.rmse
     kf = slam.keyframe_trajectory()
+    ids = np.flatnonzero(slam.map.kf_alive)  # the keyframes left, in the trajectory's order
     centres = np.stack([gt.poses[np.argmin(np.abs(gt.t - t)), :3, 3] for t in kf.t])
     rng = np.random.default_rng(4)
     injected = 0
@@ -226,7 +228,7 @@ def test_false_loops_are_rejected(drifting_sq2):
         if b - a < 20 or np.linalg.norm(centres[a] - centres[b]) < 1.0:
             continue
         wrong = se3_exp(np.r_[rng.normal(0, 0.5, 3), rng.normal(0, 1.0, 3)])
-        assert not slam.add_loop_constraint(int(a), int(b), wrong).accepted
+        assert not slam.add_loop_constraint(int(ids[a]), int(ids[b]), wrong).accepted
         injected += 1
     after = ate(gt, slam.trajectory(), "sim3").stats.rmse
     assert after < 1.05 * before + 0.002
@@ -322,15 +324,22 @@ def test_features_fixed_in_the_image_do_not_hold_the_camera_still(world):
 def test_a_depth_pose_both_icp_starts_agree_on_stands_against_noisy_features(world):
     """Features as poor as denoised dark IR (3 px noise, 40 % outliers): PnP fits its own pose best, so the ICP pose
     keeps fewer of its inliers though it is the better one. Where ICP from the motion model and from the features'
-    pose converge to one pose, a smaller share suffices; with that share as strict as otherwise, the error doubles."""
+    pose converge to one pose, a smaller share suffices; with that share as strict as otherwise, the error doubles
+    (the mean over three sequences)."""
     poor = SensorModel(max_features=250, pixel_noise=3.0, descriptor_noise=0.8, outlier_fraction=0.4)
+    gt = decimate(make_trajectory("sq1", CENTRE, HALF, TARGET, seed=1), EVERY)
     rmse, posed = {}, {}
     for share in (SlamConfig().depth_converged_agreement, SlamConfig().depth_feature_agreement):
-        slam, gt, results = run(world, "sq1", "rgbd", config=SlamConfig(depth_converged_agreement=share), sensor=poor)
-        assert sum(r.state is TrackingState.OK for r in results) >= 0.9 * len(results)
-        rmse[share], posed[share] = ate(gt, slam.trajectory(), "se3").stats.rmse, slam.stats.n_depth_posed
+        for seed in (3, 4, 5):  # one run is an anecdote: a different draw in one corner changes the rest
+            slam = Slam(CAM, "rgbd", SlamConfig(depth_converged_agreement=share))
+            results = [slam.process(f.t, f.features, f.depth) for f in sequence(world, CAM, gt, poor, seed=seed,
+                                                                                 with_depth=True)]
+            assert sum(r.state is TrackingState.OK for r in results) >= 0.9 * len(results)
+            rmse.setdefault(share, []).append(ate(gt, slam.trajectory(), "se3").stats.rmse)
+            posed.setdefault(share, []).append(slam.stats.n_depth_posed)
     default, strict = SlamConfig().depth_converged_agreement, SlamConfig().depth_feature_agreement
-    assert rmse[default] < 0.6 * rmse[strict] and posed[default] > posed[strict], (rmse, posed)
+    assert np.mean(rmse[default]) < 0.6 * np.mean(rmse[strict]), rmse
+    assert np.sum(posed[default]) > np.sum(posed[strict]), posed
 
 
 def test_monocular_initialisation_ignores_pairs_fixed_in_the_image(world):
