@@ -28,7 +28,7 @@ from frontend.keypoints import cell_heatmap, detect_peaks
 from frontend.superpoint import CELL, SuperPointNet, load_superpoint_state, pad_to_cell, random_superpoint
 from frontend.synthetic_shapes import corner_labels, render_synthetic
 
-STAGES = ("shapes", "joint")
+STAGES = ("shapes", "joint", "aliked-labels")  # aliked-labels: frontend.aliked_labels
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,8 @@ class TrainConfig:
 
 @dataclass
 class LabelledImage:
-    """A grey frame with its pseudo-ground-truth keypoints (N×2 float32 pixels) from homographic adaptation."""
+    """A grey frame with its pseudo-ground-truth keypoints (N×2 float32 pixels): from homographic adaptation (joint
+    stage), or H×W×2 views of one frame, (CLEAR-IR output, clean target), with ALIKED's keypoints (aliked-labels)."""
 
     image: np.ndarray
     keypoints: np.ndarray
@@ -156,7 +157,7 @@ def shapes_batch(rng: np.random.Generator, config: TrainConfig) -> dict[str, tor
 
 
 def random_crop(rng: np.random.Generator, sample: LabelledImage, height: int, width: int) -> LabelledImage:
-    h, w = sample.image.shape
+    h, w = sample.image.shape[:2]
     if h < height or w < width:
         raise InputError(f"training frame of {w}×{h} is smaller than the {width}×{height} crop")
     y0, x0 = int(rng.integers(0, h - height + 1)), int(rng.integers(0, w - width + 1))
@@ -167,7 +168,11 @@ def random_crop(rng: np.random.Generator, sample: LabelledImage, height: int, wi
 
 def pair_batch(rng: np.random.Generator, config: TrainConfig,
                labelled: Sequence[LabelledImage]) -> dict[str, torch.Tensor]:
-    """Crops of pseudo-labelled frames and their warps by random homographies, with labels for both."""
+    """Crops of pseudo-labelled frames and their warps by random homographies, with labels for both.
+
+    A two-view sample (H×W×2) shows one view, drawn at random, unwarped and the other warped, so the descriptors of
+    the dark CLEAR-IR output learn to match the clean target's and the other way round.
+    """
     h, w = config.height, config.width
     images0, images1, labels0, labels1, homs = [], [], [], [], []
     for _ in range(config.batch_size):
@@ -175,8 +180,12 @@ def pair_batch(rng: np.random.Generator, config: TrainConfig,
         hom = sample_homography(rng, h, w, config.homography)
         warped = cv2.warpPerspective(crop.image, hom, (w, h), flags=cv2.INTER_LINEAR, borderValue=0)
         kp1 = warp_points(hom, crop.keypoints)
-        images0.append(photometric(rng, crop.image, config.noise))
-        images1.append(photometric(rng, warped, config.noise))
+        image0, image1 = crop.image, warped
+        if crop.image.ndim == 3:
+            first = int(rng.integers(2))
+            image0, image1 = crop.image[..., first], warped[..., 1 - first]
+        images0.append(photometric(rng, image0, config.noise))
+        images1.append(photometric(rng, image1, config.noise))
         labels0.append(corner_labels(crop.keypoints, h, w, CELL, rng))
         labels1.append(corner_labels(kp1, h, w, CELL, rng))
         homs.append(hom)
@@ -297,8 +306,8 @@ def train(config: TrainConfig, out_dir: str | Path, *, labelled: Sequence[Labell
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if config.stage == "joint" and not labelled:
-        raise InputError("the joint stage needs pseudo-labelled frames (homographic adaptation of --images)")
+    if config.stage != "shapes" and not labelled:
+        raise InputError(f"the {config.stage} stage needs labelled frames (--images or --recordings)")
     checkpoint_path = out_dir / f"checkpoint_{config.stage}.pt"
     net = random_superpoint(config.seed)
     if init is not None:

@@ -2,7 +2,8 @@
 
 Stage `shapes` pre-trains the detector (MagicPoint) on rendered shapes. Stage `joint` pseudo-labels frames (training
 recordings in several views, or a folder of grey images) by homographic adaptation with the --init detector, then
-trains detector and descriptor on warped pairs.
+trains detector and descriptor on warped pairs. Stage `aliked-labels` labels the clean targets of simulator
+recordings with ALIKED-t16 and trains on pairs of CLEAR-IR output and clean target (frontend.aliked_labels).
 """
 from __future__ import annotations
 
@@ -17,8 +18,8 @@ import cv2
 import numpy as np
 import torch
 
-from datasets.atomic import atomic_path
 from datasets.errors import InputError
+from frontend.aliked_labels import CACHE_NAME, labelled_views, read_cache, write_cache
 from frontend.superpoint import SuperPointNet, load_superpoint_state, resolve_device
 from frontend.train import STAGES, LabelledImage, TrainConfig, file_sha256, pseudo_label, train
 from frontend.training_frames import VIEWS, recording_frames
@@ -29,7 +30,8 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm", ".bmp", ".tif", ".tiff")
 def configure(parser: argparse.ArgumentParser) -> None:
     d = TrainConfig()
     parser.add_argument("--stage", choices=STAGES, default="shapes",
-                        help="shapes: detector on synthetic shapes; joint: detector + descriptor on --images")
+                        help="shapes: detector on synthetic shapes; joint: detector + descriptor on --images; "
+                             "aliked-labels: on ALIKED's detections on --recordings' clean targets")
     parser.add_argument("--out", type=Path, required=True, help="output folder (weights, JSON record, checkpoints)")
     parser.add_argument("--recordings", nargs="+", type=Path, metavar="RECORDING",
                         help="joint stage: training bags or simulator output folders (reserved test scenes refused)")
@@ -40,7 +42,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", type=float, default=0.5,
                         help="joint stage: resize --recordings frames by this factor before labelling")
     parser.add_argument("--images", type=Path, help="joint stage: a folder of grey frames instead of --recordings")
-    parser.add_argument("--init", type=Path, help="starting weights (joint: the shapes-stage detector; required)")
+    parser.add_argument("--init", type=Path,
+                        help="starting weights (joint: the shapes-stage detector, required; aliked-labels: optional)")
     parser.add_argument("--steps", type=int, default=d.steps)
     parser.add_argument("--batch-size", type=int, default=d.batch_size)
     parser.add_argument("--height", type=int, default=d.height, help="training crop height (multiple of 8)")
@@ -92,15 +95,11 @@ def labelled_frames(args: argparse.Namespace, progress: bool) -> tuple[list[Labe
     key = {"names": names, "frames_sha256": pixels.hexdigest(), "init_sha256": init_sha,
            "homographies": args.homographies, "seed": args.seed}
     cache = args.out / "pseudo_labels.npz"
-    if cache.is_file():
-        with np.load(cache) as stored:
-            if json.loads(str(stored["key"])) == key:
-                return [LabelledImage(im, stored[f"keypoints_{i}"]) for i, im in enumerate(images)], key
+    stored = read_cache(cache, key)
+    if stored is not None:
+        return [LabelledImage(im, stored[f"keypoints_{i}"]) for i, im in enumerate(images)], key
     labelled = list(pseudo_label(net, images, num_homographies=args.homographies, seed=args.seed, progress=progress))
-    args.out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(cache) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, key=json.dumps(key), **{f"keypoints_{i}": s.keypoints for i, s in enumerate(labelled)})
+    write_cache(cache, key, {f"keypoints_{i}": s.keypoints for i, s in enumerate(labelled)})
     return labelled, key
 
 
@@ -119,6 +118,13 @@ def run(args: argparse.Namespace) -> int:
     if config.stage == "joint":
         labelled, key = labelled_frames(args, progress)
         extra = {"pseudo_labels": {"frames": len(labelled), "homographies": key["homographies"]}}
+    elif config.stage == "aliked-labels":
+        if args.recordings is None or args.images is not None:
+            raise InputError("--stage aliked-labels needs --recordings (simulator outputs with truth/clean), "
+                             "not --images")
+        labelled, key = labelled_views(args.recordings, args.every, args.scale, args.out / CACHE_NAME,
+                                       progress=progress)
+        extra = {"aliked_labels": {k: key[k] for k in ("aliked", "aliked_sha256", "frames", "keypoints_median")}}
     arguments = json.loads(json.dumps({k: v for k, v in vars(args).items() if not k.startswith("_")}, default=str))
     result = train(config, args.out, labelled=labelled, init=args.init, resume=args.resume,
                    command=shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]), progress=progress,
