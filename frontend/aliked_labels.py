@@ -1,4 +1,4 @@
-"""Training stage `aliked-labels`: SuperPoint's detector learns ALIKED-t16's detections on the simulator's clean targets.
+"""Training stage `aliked-labels`: SuperPoint learns ALIKED-t16's detections on the simulator's clean targets.
 
 Why: the joint stage's labels come from homographic adaptation of our own shapes-trained detector and are sparse
 (~58 a frame), so the shipped network learnt to fire rarely (1-80 keypoints). ALIKED (Zhao et al. 2023), pretrained

@@ -34,13 +34,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "aliked-labels: on ALIKED's detections on --recordings' clean targets")
     parser.add_argument("--out", type=Path, required=True, help="output folder (weights, JSON record, checkpoints)")
     parser.add_argument("--recordings", nargs="+", type=Path, metavar="RECORDING",
-                        help="joint stage: training bags or simulator output folders (reserved test scenes refused)")
+                        help="joint, aliked-labels: training bags or simulator output folders (reserved test "
+                             "scenes refused)")
     parser.add_argument("--views", nargs="+", default=list(VIEWS), choices=VIEWS, metavar="VIEW",
                         help=f"joint stage: how --recordings frames are shown ({', '.join(VIEWS)}; clean: simulator "
                              "truth only) (default: all)")
-    parser.add_argument("--every", type=int, default=10, help="joint stage: every n-th frame of --recordings")
+    parser.add_argument("--every", type=int, default=10, help="joint, aliked-labels: every n-th frame of --recordings")
     parser.add_argument("--scale", type=float, default=0.5,
-                        help="joint stage: resize --recordings frames by this factor before labelling")
+                        help="joint, aliked-labels: resize --recordings frames by this factor before labelling")
     parser.add_argument("--images", type=Path, help="joint stage: a folder of grey frames instead of --recordings")
     parser.add_argument("--init", type=Path,
                         help="starting weights (joint: the shapes-stage detector, required; aliked-labels: optional)")
