@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from datasets.atomic import atomic_path
 from datasets.errors import InputError
+from frontend.base import Extractor
 from frontend.train import LabelledImage, file_sha256
 
 VIEWS = ("clear-ir", "clean")  # the two views of every frame, in the order they are stacked
@@ -54,7 +55,7 @@ def stack_views(names: Sequence[str], images: Sequence[np.ndarray]) -> tuple[lis
     return list(views), [np.dstack([v[view] for view in VIEWS]) for v in views.values()]
 
 
-def aliked_keypoints(extractor, clean: Sequence[np.ndarray], progress: bool = True) -> list[np.ndarray]:
+def aliked_keypoints(extractor: Extractor, clean: Sequence[np.ndarray], progress: bool = True) -> list[np.ndarray]:
     """ALIKED's detections (N×2 float32 pixels) on each clean target: the detector labels."""
     return [extractor.extract(image).keypoints.astype(np.float32)
             for image in tqdm(clean, desc="ALIKED labels", unit="frame", disable=not progress)]
