@@ -96,6 +96,8 @@ class SlamConfig:
     loop_group_size: int = 2  # loops GNC refused are accepted together once this many agree pairwise (PCM)
     reloc_candidates: int = 5
     reloc_min_inliers: int = 30
+    reinit_scale_from_motion: bool = True  # a monocular map restarted after a loss takes the motion model's speed
+    # for its scale (False: the old map's median depth at the loss; slam/initialisation.py _restart_scale)
     reinitialise_when_lost: bool = True  # restart mapping at the motion model's pose when relocalisation fails
     global_ba_iterations: int = 10  # on finish() after a loop closure; 0 disables
 

@@ -21,6 +21,9 @@ from slam.results import TrackingResult, TrackingState
 from slam.two_view import TwoViewOptions, TwoViewReconstruction, reconstruct
 
 
+RESTART_SCALE_AGREEMENT = 4.0  # largest factor between the motion model's and the depth's scale of a restarted map
+
+
 @dataclass
 class InitReference:
     index: int
@@ -43,6 +46,24 @@ class LossAnchor:
         if self.velocity is None:
             return self.T_world_cam.copy()
         return self.T_world_cam @ np.linalg.matrix_power(self.velocity, index - self.index)
+
+    def travelled(self, start: int, end: int) -> float:
+        """How far the motion model moves the camera from frame `start` to frame `end` (map units; 0 without one)."""
+        if self.velocity is None:
+            return 0.0
+        return float(np.linalg.norm((np.linalg.inv(self.predict(start)) @ self.predict(end))[:3, 3]))
+
+
+def _restart_scale(depth_scale: float, travelled: float, baseline: float) -> float:
+    """A restarted monocular map's scale: the camera's speed carries over a short loss better than the scene's depth
+    (after a corner the camera sees another wall: the depth link halved the map at two of SQ1 ELL's three restarts,
+    docs/denoiser-dark.md "Loops on the dark laps"). The depth's scale stands where the motion model barely moved
+    or the two disagree by over RESTART_SCALE_AGREEMENT (a camera that stopped before the loss)."""
+    if travelled <= 0 or baseline <= 0:
+        return depth_scale
+    motion_scale = travelled / baseline
+    ratio = motion_scale / depth_scale
+    return motion_scale if 1 / RESTART_SCALE_AGREEMENT <= ratio <= RESTART_SCALE_AGREEMENT else depth_scale
 
 
 class Initialisation:
@@ -127,9 +148,11 @@ class Initialisation:
         T_0_1, X_0, kp_cur, kp_ref = structure
         if anchor is None:
             T_world_0, median_depth = np.eye(4), c.init_median_depth
-        else:  # the scene's depth is the best scale link left: the new view rarely shares points with the old map
+        else:  # the new view rarely shares points with the old map: the scale comes from the motion model or depth
             T_world_0, median_depth = anchor.predict(ref.index), anchor.median_depth
         scale = median_depth / float(np.median(X_0[:, 2]))
+        if anchor is not None and c.reinit_scale_from_motion:
+            scale = _restart_scale(scale, anchor.travelled(ref.index, index), float(np.linalg.norm(T_0_1[:3, 3])))
         T_0_1[:3, 3] *= scale
         kf0 = self.map.add_keyframe(ref.index, ref.t, T_world_0, ref.features)
         kf1 = self.map.add_keyframe(index, t, T_world_0 @ T_0_1, features)
