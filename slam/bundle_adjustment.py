@@ -14,10 +14,9 @@ import numpy as np
 
 from slam.geometry import invert
 from slam.map import Map
-from slam.structure_only import refine_points
+from slam.structure_only import CHI2_2D, CHI2_3D, refine_points
 
 POINT_KEY_OFFSET = 1 << 32  # integer keys (< 2^53) survive gtsam.utilities' float key vectors
-CHI2_2D, CHI2_3D = 5.991, 7.815
 
 
 @dataclass(frozen=True)
@@ -160,4 +159,3 @@ def _structure_only(map_: Map, K: np.ndarray, rows: np.ndarray, uv: np.ndarray, 
     chi2, gate, z = _chi2(map_, K, rows, uv, depth, options)
     outliers = rows[(chi2 > gate) | (z <= 0)]
     return BundleResult(0, len(point_ids), len(rows), cost_before, cost_after, outliers)
-

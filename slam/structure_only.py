@@ -4,7 +4,7 @@ In RGB-D mode depth odometry poses nearly every keyframe and bundle adjustment h
 (slam/bundle_adjustment.py), so a local window often has no pose left to move. The problem then splits into one
 independent 3-parameter least-squares problem per point, which a batched Levenberg-Marquardt solves for every point
 at once in numpy: the same cost GTSAM minimises there (projection or virtual-stereo residuals, Huber at the χ² gate),
-without building a factor graph of thousands of factors for it (175 ms a keyframe at 30 Hz, a third of mapping).
+without building a factor graph of thousands of factors for it (175 ms a keyframe at 30 Hz, half of mapping).
 """
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ CHI2_2D, CHI2_3D = 5.991, 7.815
 
 
 def _residuals(R_cw: np.ndarray, t_cw: np.ndarray, X: np.ndarray, uv: np.ndarray, depth: np.ndarray,
-               K: np.ndarray, bf: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per observation: residual (N×3; the third row is the virtual right camera's u, 0 without depth), its
-    Jacobian with respect to the world point (N×3×3) and the depth in the camera."""
+               K: np.ndarray, bf: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Per observation: residual (N×3; the third row is the virtual right camera's u, 0 without depth) and its
+    Jacobian with respect to the world point (N×3×3)."""
     Xc = np.einsum("nij,nj->ni", R_cw, X) + t_cw
     z = np.where(Xc[:, 2] > 1e-6, Xc[:, 2], 1e-6)
     fx, fy = K[0, 0], K[1, 1]
@@ -37,10 +37,10 @@ def _residuals(R_cw: np.ndarray, t_cw: np.ndarray, X: np.ndarray, uv: np.ndarray
         r[stereo, 2] = (u[stereo] - bf / z[stereo]) - (uv[stereo, 0] - bf / depth[stereo])
         J_c[stereo, 2] = J_c[stereo, 0]
         J_c[stereo, 2, 2] += bf / z[stereo] ** 2
-    return r, J_c @ R_cw, Xc[:, 2]
+    return r, J_c @ R_cw
 
 
-def huber(e2: np.ndarray, gate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _huber(e2: np.ndarray, gate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Huber cost and IRLS weight of whitened squared errors, with the threshold at √gate (GTSAM's Huber)."""
     e, k = np.sqrt(e2), np.sqrt(gate)
     inside = e <= k
@@ -72,8 +72,8 @@ def refine_points(T_world_cam: np.ndarray, point_of_obs: np.ndarray, X: np.ndarr
 
     def linearised(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per point cost; per observation the weighted normal-equation terms JᵀWJ and JᵀWr."""
-        r, J, _ = _residuals(R_cw, t_cw, points[point_of_obs], uv, depth, K, bf)
-        cost, w = huber(np.sum(r**2, 1) / sigma**2, gate)
+        r, J = _residuals(R_cw, t_cw, points[point_of_obs], uv, depth, K, bf)
+        cost, w = _huber(np.sum(r**2, 1) / sigma**2, gate)
         Jw = J * (w / sigma**2)[:, None, None]
         return (np.bincount(point_of_obs, cost, minlength=n), np.einsum("nki,nkj->nij", Jw, J),
                 np.einsum("nki,nk->ni", Jw, r))
