@@ -78,10 +78,29 @@ def _chi2(map_: Map, K: np.ndarray, rows: np.ndarray, uv: np.ndarray, depth: np.
     return chi2, gate, z
 
 
-def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarray, rows: np.ndarray,
-                  options: BundleOptions) -> BundleResult:
-    """Optimise the poses of `window` keyframes and the points observed in `rows` (observation-table rows whose
-    keyframes are in window ∪ fixed); write the result back into the map and return the rows that stay outliers."""
+@dataclass
+class BundleProblem:
+    """The observation rows a bundle adjustment uses (each point seen twice, or once with depth), with their pixels,
+    depths (0: none), points and keyframes; `window` the free poses, `fixed` the held ones."""
+
+    window: np.ndarray
+    fixed: np.ndarray
+    rows: np.ndarray
+    uv: np.ndarray
+    depth: np.ndarray
+    pts: np.ndarray
+    kfs: np.ndarray
+
+    def subset(self, keep: np.ndarray, window: np.ndarray) -> BundleProblem:
+        """The rows `keep` (mask or indices) with `window` free and every other keyframe they touch held."""
+        kfs = self.kfs[keep]
+        return BundleProblem(window, np.setdiff1d(np.unique(kfs), window), self.rows[keep], self.uv[keep],
+                             self.depth[keep], self.pts[keep], kfs)
+
+
+def prepare(map_: Map, window: np.ndarray, fixed: np.ndarray, rows: np.ndarray,
+            options: BundleOptions) -> BundleProblem:
+    """Split the window into free and held poses and keep the rows whose points are determined."""
     window, fixed = np.asarray(window, np.int64), np.asarray(fixed, np.int64)
     # a pose measured by depth odometry stays: on dark denoised frames the features' reprojection errors pulled
     # ICP-accurate poses off (CLEAR-IR RGB-D SQ1 ELL 0.10 m with them held, 0.51 m with them free)
@@ -94,15 +113,30 @@ def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarra
     # a point needs two views, or one with depth, to be determined
     support = np.bincount(pts, weights=1.0 + (depth > 0), minlength=len(map_.points))
     use = support[pts] >= 2
-    rows, uv, depth, pts = rows[use], uv[use], depth[use], pts[use]
-    kfs = map_.obs_kf[rows]
-    empty = BundleResult(len(window), 0, 0, 0.0, 0.0, np.zeros(0, np.int64))
+    rows = rows[use]
+    return BundleProblem(window, fixed, rows, uv[use], depth[use], pts[use], map_.obs_kf[rows])
+
+
+def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarray, rows: np.ndarray,
+                  options: BundleOptions) -> BundleResult:
+    """Optimise the poses of `window` keyframes and the points observed in `rows` (observation-table rows whose
+    keyframes are in window ∪ fixed); write the result back into the map and return the rows that stay outliers."""
+    problem = prepare(map_, window, fixed, rows, options)
+    if len(problem.window) == 0:  # every pose held (RGB-D, posed by depth): one small problem per point
+        return solve_structure(map_, K, problem, options)
+    return solve_jointly(map_, K, problem, options)
+
+
+def _empty(n_keyframes: int) -> BundleResult:
+    return BundleResult(n_keyframes, 0, 0, 0.0, 0.0, np.zeros(0, np.int64))
+
+
+def solve_jointly(map_: Map, K: np.ndarray, problem: BundleProblem, options: BundleOptions) -> BundleResult:
+    """The free poses and every point of `problem` in one GTSAM graph, solved by Levenberg-Marquardt."""
+    window, fixed, rows, uv, depth, pts, kfs = (problem.window, problem.fixed, problem.rows, problem.uv,
+                                                problem.depth, problem.pts, problem.kfs)
     if len(rows) == 0:
-        return empty
-
-    if len(window) == 0:  # every pose held (RGB-D, posed by depth): one small problem per point
-        return _structure_only(map_, K, rows, uv, depth, pts, kfs, options)
-
+        return _empty(len(window))
     huber = gtsam.noiseModel.mEstimator.Huber.Create(np.sqrt(CHI2_2D))
     mono_noise = gtsam.noiseModel.Robust.Create(huber, gtsam.noiseModel.Isotropic.Sigma(2, options.sigma))
     stereo_noise = gtsam.noiseModel.Robust.Create(
@@ -137,7 +171,7 @@ def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarra
     try:
         result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
     except RuntimeError:  # an indeterminate system: keep the map as it is
-        return empty
+        return _empty(len(window))
     for k in window:
         map_.keyframes[k].T_world_cam = result.atPose3(int(k)).matrix()
     map_.points.position[point_ids] = gtsam.utilities.extractPoint3(result)
@@ -147,9 +181,11 @@ def bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarra
     return BundleResult(len(window), len(point_ids), len(rows), error_before, graph.error(result), outliers)
 
 
-def _structure_only(map_: Map, K: np.ndarray, rows: np.ndarray, uv: np.ndarray, depth: np.ndarray, pts: np.ndarray,
-                    kfs: np.ndarray, options: BundleOptions) -> BundleResult:
-    """The window's points refined with every keyframe pose fixed (slam/structure_only.py)."""
+def solve_structure(map_: Map, K: np.ndarray, problem: BundleProblem, options: BundleOptions) -> BundleResult:
+    """The problem's points refined with every keyframe pose held (slam/structure_only.py)."""
+    rows, uv, depth, pts, kfs = problem.rows, problem.uv, problem.depth, problem.pts, problem.kfs
+    if len(rows) == 0:
+        return _empty(0)
     point_ids, point_of_obs = np.unique(pts, return_inverse=True)
     T_world_cam = _poses_of(map_, kfs)
     map_.points.position[point_ids], cost_before, cost_after = refine_points(

@@ -31,12 +31,13 @@ from datasets.camera import Camera
 from datasets.errors import InputError
 from datasets.trajectory import Trajectory
 from frontend.features import Features
-from slam.bundle_adjustment import BundleOptions, bundle_adjust
+from slam.bundle_adjustment import BundleOptions
 from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
 from slam.depth_odometry import DepthPyramid, align, depth_pyramid
 from slam.frame_timing import RecentFrames, share_of, weight_over
 from slam.geometry import invert, rotation_angle
+from slam.global_bundle import global_bundle_adjust
 from slam.initialisation import Initialisation, InitReference, LossAnchor
 from slam.keyframing import FrameRecord, Keyframing
 from slam.local_mapping import LocalMapper
@@ -160,7 +161,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         rows = self.map.observation_rows(self.map.alive_points())
         options = BundleOptions(self.config.pixel_sigma, self.config.global_ba_iterations,
                                 self.config.stereo_baseline if self.mode == "rgbd" else None)
-        result = bundle_adjust(self.map, self.K, kfs[1:], kfs[:1], rows, options)
+        result = global_bundle_adjust(self.map, self.K, kfs[1:], kfs[:1], rows, options)
         self._mapper.remove_outliers(result.outlier_rows)
         self._latency.setdefault("global_ba", array("d")).append((time.perf_counter() - t0) * 1e3)
 
