@@ -58,7 +58,7 @@ def _merge(results: list[BundleResult], n_keyframes: int) -> BundleResult:
 
 
 def global_bundle_adjust(map_: Map, K: np.ndarray, window: np.ndarray, fixed: np.ndarray, rows: np.ndarray,
-                         options: BundleOptions, chunk_points: int = 20000) -> BundleResult:
+                         options: BundleOptions, chunk_points: int = 2000) -> BundleResult:
     """bundle_adjust's problem, solved as its independent pieces in chunks of about `chunk_points` points."""
     problem = prepare(map_, window, fixed, rows, options)
     label, row_label = free_components(problem)
