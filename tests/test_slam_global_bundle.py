@@ -120,3 +120,15 @@ def test_every_piece_is_bounded_by_the_chunk(monkeypatch):
     large, _ = run(m, global_bundle_adjust, chunk_points=10**6)
     held_only = np.setdiff1d(np.arange(len(m.points)), m.obs_point[np.isin(m.obs_kf, FREE)])
     assert np.allclose(small.points.position[held_only], large.points.position[held_only], rtol=0, atol=1e-9)
+
+
+def test_a_map_without_free_poses_is_refined_in_chunks_as_in_one_batch():
+    """Every keyframe depth-posed: no GTSAM graph at all, and the chunked points land where one batch puts them."""
+    m, _, _ = looped_map(np.random.default_rng(3))
+    for kf in m.keyframes:
+        kf.pose_from_depth = True
+    whole, r_whole = run(m, bundle_adjust)
+    pieces, r_pieces = run(m, global_bundle_adjust, chunk_points=7)
+    assert r_pieces.n_keyframes == 0 and r_pieces.n_points == r_whole.n_points
+    assert np.allclose(pieces.points.position, whole.points.position, rtol=0, atol=1e-9)
+    assert np.array_equal(np.sort(r_pieces.outlier_rows), np.sort(r_whole.outlier_rows))
