@@ -25,6 +25,7 @@ import numpy as np
 from datasets.bag_reader import open_recording
 from datasets.sim.truth import TruthReader
 from denoise.registry import make_denoiser
+from denoise.weights import MODELS
 from frontend.evaluation import CORRECT_PX, correct_matches, depth_transfers
 from frontend.matching import Matches, match_features
 from frontend.registry import make_extractor
@@ -41,11 +42,13 @@ FLOW_KEYPOINTS = 300
 
 def frame_images(seq: Path, frontend: str, scale: float | None, weights: Path | None = None):
     """(t, image at the frontend's scale, depth in metres at full size) of every frame, and the IR1 camera;
-    `weights`: a learned frontend's denoiser weights (default: the shipped file; the oracle ignores them)."""
+    `weights`: a learned frontend's denoiser weights (default: the shipped file; classical frontends and the oracle
+    ignore them, so one command can compare a candidate file with the classical rows)."""
     oracle = frontend == ORACLE_FRONTEND
     choice = frontend_choice(frontend)
     s = choice.scale if scale is None else scale
-    denoiser = None if oracle else make_denoiser(choice.denoiser, weights)
+    learned = choice.denoiser in MODELS
+    denoiser = None if oracle else make_denoiser(choice.denoiser, weights if learned else None)
     truth = TruthReader(seq / "truth") if oracle else None
     out = []
     with open_recording(seq / "seq.bag") as rec:
@@ -129,7 +132,7 @@ def main() -> None:
     p.add_argument("--gaps", nargs="+", type=int, default=[1, 3])
     p.add_argument("--features", default="orb")
     p.add_argument("--weights", type=Path, default=None,
-                   help="denoiser weights of the learned frontend (default: the shipped file)")
+                   help="denoiser weights of the learned frontends (default: the shipped file; classical ones ignore it)")
     p.add_argument("--flow", action="store_true",
                    help=f"also follow the {FLOW_KEYPOINTS} strongest keypoints by the SLAM's optical flow")
     p.add_argument("--flow-window", type=int, default=None,

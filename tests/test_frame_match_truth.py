@@ -1,10 +1,14 @@
 """bench.frame_match_truth: matches are scored against depth and the true poses; a pattern that keeps its pixel is
 counted as image-fixed, not as correct; the correct matches' error measures how well the keypoints are placed, and
 the motion kept whether they lag the scene."""
+from pathlib import Path
+
 import cv2
 import numpy as np
+import pytest
 
-from bench.frame_match_truth import pair_counts
+from bench.frame_match_truth import frame_images, pair_counts
+from datasets.errors import InputError
 from datasets.camera import D455_IR_640
 from datasets.trajectory import Trajectory
 from frontend.registry import make_extractor
@@ -78,3 +82,12 @@ def test_motion_kept_is_one_when_the_keypoints_move_with_the_scene_and_less_when
 
     assert abs(kept(shift) - 1.0) < 0.03
     assert abs(kept(shift + 1) - shift / (shift + 1)) < 0.05  # the truth says 6 px where the keypoints moved 5
+
+
+def test_weights_go_to_the_learned_frontends_only(tmp_path):
+    seq = Path(__file__).resolve().parents[1] / "data" / "sample" / "test-office_sq1_ell"
+    missing = tmp_path / "candidate.pt"
+    frames, cam, _ = frame_images(seq, "ir-classical", 0.25, missing)  # a classical row beside a candidate's
+    assert len(frames) > 10 and frames[0][1].shape == (cam.height // 4, cam.width // 4)
+    with pytest.raises(InputError, match="candidate.pt"):
+        frame_images(seq, "clear-ir", 0.25, missing)
