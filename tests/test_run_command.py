@@ -228,3 +228,28 @@ def test_ir_fusion_reads_depth_in_monocular_mode(tmp_path, monkeypatch):
                         or fuse(self, image, depth_m, camera))
     assert run(SAMPLE, "--frontend", "ir-fusion", "--mode", "mono", "--max-frames", "3", "--out", tmp_path / "m") == 0
     assert seen == [True, True, True]  # every frame came with its depth (metres, at the image's size)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_threaded_run_promptly_and_keeps_its_frames(tmp_path):
+    """A real SIGINT, which lands wherever the main thread waits (a stage's queue, the mapping join)."""
+    import signal
+
+    from bench.looped_recording import loop_recording
+
+    bag, out = tmp_path / "long" / "seq.bag", tmp_path / "o"
+    bag.parent.mkdir()
+    loop_recording(SAMPLE, bag, laps=6)  # long enough that no machine finishes it before the signal
+    proc = subprocess.Popen([sys.executable, "-m", "slam.cli", "run", str(bag), "--frontend", "clear-ir",
+                             "--threads", "1", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert proc.stdout.readline().startswith("slam run: mode rgbd")
+    time.sleep(12.0)  # the model loaded and frames tracked
+    proc.send_signal(signal.SIGINT)
+    sent = time.monotonic()
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert time.monotonic() - sent < 30
+    assert "interrupted after" in stdout and (out / "trajectory.tum").read_text().strip()
+    assert json.loads((out / "report.json").read_text())["interrupted"] is True
