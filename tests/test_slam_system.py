@@ -238,6 +238,12 @@ def test_false_loops_are_rejected(drifting_sq2):
     assert sum(lc.external and not lc.accepted for lc in loops) == 5
     assert all(lc.accepted for lc in loops if not lc.external) == all(
         lc.accepted for lc in drifting_sq2[0][0].loop_closures)
+    # a constraint on a keyframe culled as redundant is refused by name and leaves the graph as it was
+    a, b = int(ids[2]), int(ids[30])
+    slam.map.cull_keyframe(a, int(ids[1]))
+    with pytest.raises(InputError, match=f"keyframe {a}, which was culled"):
+        slam.add_loop_constraint(a, b, np.eye(4))
+    assert len(slam.loop_closures) == len(loops)
 
 
 @pytest.mark.slow
