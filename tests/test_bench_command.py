@@ -99,6 +99,10 @@ def test_rgbd_loop_closure_is_scored_against_rgbd_without_loops():
     text = markdown(cells, [], ["sq2"], ["ell"], ["clear-ir"], [])
     assert text.count("| test-office | SQ2 ELL | clear-ir | rgbd (1 seed) | 0.080 (80%) |") == 1
     assert "| test-office | SQ2 ELL | clear-ir | rgbd, --no-loop (1 seed) | 0.090 (80%) |" in text
+    assert "| clear-ir RGB-D |" not in text
+    both = markdown(cells, [], ["sq2"], ["ell"], ["clear-ir"], [], with_rgbd=True)  # --mode both: a row of its own
+    rows = [line for line in both.splitlines() if line.startswith("| clear-ir")]
+    assert rows[0].startswith("| clear-ir | 0.900 (80%) |") and rows[1].startswith("| clear-ir RGB-D | 0.080 (80%) |")
 
 
 def test_tracker_target_is_the_tracking_stages_and_says_what_keyframe_mapping_adds():
@@ -133,6 +137,13 @@ def test_quick_plan_covers_table_2_and_the_ablations(tmp_path):
                 if r.frontend == ORACLE_FRONTEND]
     assert not [r for r in runs if r.variant == "no-loop" and r.options(s.run).loop_closure]
     assert bench.settings_from(parse("--out", tmp_path, "--quick", "--seeds", "2", "--resize", "1")).seeds == 2
+    both = plan(bench.settings_from(parse("--out", tmp_path, "--quick", "--mode", "both", "--no-ablations")))
+    assert {(r.frontend, r.variant) for r in both} == {(f, "main") for f in ("raw-ir", "ir-classical", "clear-ir",
+                                                                              "rgb", ORACLE_FRONTEND)} | {
+        (f, "rgbd") for f in ("raw-ir", "ir-classical", "clear-ir", ORACLE_FRONTEND)}  # rgb has no depth of its own
+    assert len(both) == 6 * 9
+    with_ablations = plan(bench.settings_from(parse("--out", tmp_path, "--quick", "--mode", "both")))
+    assert len(with_ablations) == len(set(with_ablations)) == 6 * 9 + 4  # the ablations' RGB-D rows not twice
 
 
 def test_a_cached_sequence_is_reused_only_when_rendered_alike(tmp_path):

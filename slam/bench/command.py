@@ -267,7 +267,8 @@ def run(args: argparse.Namespace) -> int:
     elif settings.protocol == "paper":
         text = paper_markdown(cells, header, settings.seqs, settings.lights, plots)
     else:
-        text = markdown(cells, header, settings.seqs, settings.lights, ablation_frontends(settings), plots)
+        text = markdown(cells, header, settings.seqs, settings.lights, ablation_frontends(settings), plots,
+                        settings.with_rgbd)
     atomic_write_text(settings.out / "table.md", text)
     atomic_write_text(settings.out / "table.csv", csv_text(cells))
     atomic_write_text(settings.out / "results.json", results_json(bench, records, cells, ablation_frontends(settings)))

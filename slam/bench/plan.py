@@ -112,15 +112,14 @@ def plan(settings: Settings) -> list[PlannedRun]:
             for light in settings.lights:
                 for seed in range(settings.seeds):
                     s = Sequence(scene, seq, light, seed)
-                    runs += [PlannedRun(s, f, "main") for f in settings.frontends]
-                    if settings.oracle:
-                        runs.append(PlannedRun(s, ORACLE_FRONTEND, "main"))
+                    runs += frontend_runs(s, settings)
                     if light in settings.ablation_lights:
                         for f in ablation_frontends(settings):
                             if seq == "sq2":
                                 runs.append(PlannedRun(s, f, "no-loop"))
                             if seq in ("sq1", "sq2") and settings.run.mode != "rgbd":
-                                runs.append(PlannedRun(s, f, "rgbd"))
+                                if PlannedRun(s, f, "rgbd") not in runs:  # --mode both has it already
+                                    runs.append(PlannedRun(s, f, "rgbd"))
                                 if seq == "sq2":
                                     runs.append(PlannedRun(s, f, "rgbd-no-loop"))
     return runs

@@ -243,8 +243,9 @@ def _column(seq: str, light: str) -> str:
 
 
 def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list[str],
-             ablation_frontends: list[str], plots: list[str]) -> str:
-    """table.md: the header lines, one Table-2 layout per scene, the ablations, the targets and the plots."""
+             ablation_frontends: list[str], plots: list[str], with_rgbd: bool = False) -> str:
+    """table.md: the header lines, one Table-2 layout per scene (with_rgbd: each IR frontend's RGB-D row too), the
+    ablations, the targets and the plots."""
     lines = ["# slam bench: Table 2 on simulator sequences", "", *header, "",
              "Entries: ATE RMSE in metres (Sim(3)-aligned for monocular, SE(3) for RGB-D), mean ± sample std over "
              "the seeds that initialised; in brackets the share of frames tracked (mean over seeds, DNI as 0), "
@@ -257,15 +258,18 @@ def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list
     columns = [(s, l) for s in seqs for l in lights]
     scenes = list(dict.fromkeys(c.scene for c in cells))
     for scene in scenes:
-        main = {(c.seq, c.light, c.frontend): c for c in cells if c.scene == scene and c.variant == "main"}
-        frontends = list(dict.fromkeys(c.frontend for c in cells if c.scene == scene and c.variant == "main"))
+        # the rows as configured, then with --mode both each IR frontend's RGB-D row
+        variants = ("main", "rgbd") if with_rgbd else ("main",)
+        main = {(c.seq, c.light, (c.frontend, c.variant)): c for c in cells
+                if c.scene == scene and c.variant in variants}
+        frontends = list(dict.fromkeys(f for *_, f in sorted(main, key=lambda k: k[2][1] == "rgbd")))
         lines += [f"## {scene}", "",
                   "| frontend | " + " | ".join(_column(s, l) for s, l in columns) + " | preprocess ms |",
                   "| --- |" + " --- |" * (len(columns) + 1)]
         notes = []
         for f in frontends:
             row = [main[(s, l, f)].text() if (s, l, f) in main else "" for s, l in columns]
-            pooled = [c for c in main.values() if c.frontend == f and c.preprocess_ms_mean is not None]
+            pooled = [c for c in main.values() if (c.frontend, c.variant) == f and c.preprocess_ms_mean is not None]
             latency = ""
             if pooled:
                 mean, std = _pool(np.array([c.frames for c in pooled], float),
@@ -273,9 +277,10 @@ def markdown(cells: list[Cell], header: list[str], seqs: list[str], lights: list
                                   np.array([np.nan if c.preprocess_ms_std is None else c.preprocess_ms_std
                                             for c in pooled]))
                 latency = f"{mean:.1f}" + (f" ± {std:.1f}" if std is not None else "")
-            lines.append(f"| {f} | " + " | ".join(row) + f" | {latency} |")
-            skipped = {c.reason for c in main.values() if c.frontend == f and c.status == "skipped"}
-            notes += [f"- {f} skipped: {reason}" for reason in sorted(skipped)]
+            name = f[0] + (" RGB-D" if f[1] == "rgbd" else "")
+            lines.append(f"| {name} | " + " | ".join(row) + f" | {latency} |")
+            skipped = {c.reason for c in main.values() if (c.frontend, c.variant) == f and c.status == "skipped"}
+            notes += [f"- {name} skipped: {reason}" for reason in sorted(skipped)]
         lines += ["", *notes, ""] if notes else [""]
     ablations = [c for c in cells if c.frontend in ablation_frontends and c.variant != "main"]
     if ablations:
