@@ -61,7 +61,7 @@ def frame_images(seq: Path, frontend: str, scale: float | None, weights: Path | 
             else:
                 depth = cv2.resize(f.depth, size, interpolation=cv2.INTER_NEAREST) if s != 1 else f.depth
                 image = denoiser.denoise_view(cv2.resize(f.ir, size, interpolation=cv2.INTER_AREA) if s != 1 else f.ir,
-                                              depth * rec.rig.depth_scale, view)
+                                              depth * rec.rig.depth_scale, view, f.t)
             out.append((f.t, image, f.depth.astype(np.float64) / 1000.0))  # Frame depth is millimetres
     return out, cam, gt
 

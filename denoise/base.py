@@ -56,9 +56,11 @@ class Denoiser(ABC):
         assert out.shape == image.shape[:2] and out.dtype == np.uint8
         return out
 
-    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None) -> np.ndarray:
+    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None,
+                     t: float | None = None) -> np.ndarray:
         """Denoise `image` given what else the recording knows of the view: its aligned depth (H×W metres at the
-        image's size, 0 = none) and camera (datasets.camera.Camera). Only methods that fuse frames use them."""
+        image's size, 0 = none), camera (datasets.camera.Camera) and stamp (s). Only methods that fuse frames use
+        them (the stamp: a memory measured in time, not frames)."""
         return self(image)
 
     def _checked(self, image: np.ndarray) -> np.ndarray:

@@ -31,7 +31,10 @@ OUTPUT_MEAN = 0.45  # the filled image is scaled to this mean brightness
 MIN_INLIER_SHARE = 0.7  # of the frame's depth points that must find their surface for an alignment to be kept
 FLAT_FIELD_PRIOR = 3.0  # frames' worth of the typical brightness a dot's running mean starts from
 EXPOSURE_MEAN = 0.35  # each frame's samples are brought to one exposure first (denoise.exposure)
-CARRY = 0.95  # share of the last output, moved into the frame, kept where it lands on the surface (DotFusion._carried)
+CARRY = 0.95  # share of the last output, moved into the frame, kept where it lands on the surface (DotFusion._carried),
+CARRY_INTERVAL_S = 0.2  # per this much time: the 5 fps it was tuned at; a frame dt apart keeps CARRY ** (dt / this)
+# (per frame, a 30 Hz recording kept 0.7 s of the scene where 5 fps keeps 4 s, and monocular SLAM on ir-fusion at
+# 30 Hz FB ELL collapsed: 10.0 % of path against 2.1 % in time; docs/robustness.md)
 
 
 def splat(points: np.ndarray, values: np.ndarray, camera: Camera, depth: np.ndarray,
@@ -74,6 +77,7 @@ class DotFusion(Denoiser):
         self._flat_sum = None  # per pixel: summed falloff-corrected dot brightness over the frames seen
         self._flat_count = None
         self._last = None  # the last output (H×W float32) and its depth, for the carried share
+        self._last_t = None  # its stamp (s), or None
 
     def _samples(self, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(peak pixels H×W bool, H×W float32 brightness at one exposure)."""
@@ -102,14 +106,22 @@ class DotFusion(Denoiser):
         mean = max(float(filled.mean()), 1e-3)
         return np.clip(np.round(filled * (OUTPUT_MEAN * 255.0 / mean)), 0, 255).astype(np.uint8)
 
-    def _carried(self, filled: np.ndarray, depth_m: np.ndarray, camera: Camera, T_prev_cur: np.ndarray | None
-                 ) -> np.ndarray:
+    def _carry_share(self, t: float | None) -> float:
+        """The last output's share in this frame: CARRY per CARRY_INTERVAL_S of the stamps' step (a frame without a
+        stamp, or after one without, counts as one CARRY_INTERVAL_S, as clear-ir-fusion's training inputs do)."""
+        last_t, self._last_t = self._last_t, t
+        if t is None or last_t is None:
+            return self.carry
+        return self.carry ** round(max(t - last_t, 0.0) / CARRY_INTERVAL_S, 6)  # 5 fps stamps give CARRY exactly
+
+    def _carried(self, filled: np.ndarray, depth_m: np.ndarray, camera: Camera, T_prev_cur: np.ndarray | None,
+                 carry: float) -> np.ndarray:
         """`filled` blended with the last output moved into this frame: a running average in the scene, as
         KinectFusion averages a surface over frames (Newcombe et al. 2011). Each frame's fill changes as new samples
         arrive, so without it a corner does not keep its look over frames (on quick-bench SQ1 ELL, ORB matches kept
         over 3 frames: 11 without, 72 with CARRY 0.95; docs/denoiser-dark.md)."""
         out = filled / max(float(filled.mean()), 1e-6)
-        if self.carry > 0 and T_prev_cur is not None and self._last is not None and self._last[0].shape == out.shape:
+        if carry > 0 and T_prev_cur is not None and self._last is not None and self._last[0].shape == out.shape:
             last, last_depth = self._last
             h, w = depth_m.shape
             rows, cols = np.nonzero(depth_m > 0)
@@ -124,7 +136,7 @@ class DotFusion(Denoiser):
             z = np.zeros((h, w), np.float32)
             z[rows, cols] = p[:, 2]
             ok = (moved >= 0) & (seen_z > 0) & (np.abs(seen_z - z) <= Z_TEST * np.maximum(z, 1e-3))
-            out = np.where(ok, (1 - self.carry) * out + self.carry * moved, out)
+            out = np.where(ok, (1 - carry) * out + carry * moved, out)
         self._last = (out.astype(np.float32), depth_m.astype(np.float32))
         return out
 
@@ -136,7 +148,7 @@ class DotFusion(Denoiser):
         return self._output(gauss_fill(brightness * peaks, peaks.astype(np.float32), sigma))
 
     def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None,
-                     camera: Camera | None = None) -> np.ndarray:
+                     camera: Camera | None = None, t: float | None = None) -> np.ndarray:
         if depth_m is None or camera is None:
             return self(image)
         from slam.depth_odometry import align, depth_pyramid  # the SLAM room's ICP, imported where depth is given
@@ -169,4 +181,4 @@ class DotFusion(Denoiser):
         sigma = FILL_SIGMA * camera.width / 640.0
         filled = depth_fill(sums.astype(np.float32), counts.astype(np.float32), depth_m.astype(np.float32),
                             (depths / np.maximum(counts, 1.0)).astype(np.float32), sigma)
-        return self._output(self._carried(filled, depth_m, camera, T_prev_cur))
+        return self._output(self._carried(filled, depth_m, camera, T_prev_cur, self._carry_share(t)))

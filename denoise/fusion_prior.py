@@ -64,11 +64,12 @@ class FusionPriorDenoiser(TorchDenoiser):
         self.fusion.reset()
         self.one_frame.reset()
 
-    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None) -> np.ndarray:
+    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None,
+                     t: float | None = None) -> np.ndarray:
         if depth_m is None or camera is None:
             self.fusion.reset()  # the history is of frames before a gap in the depth: gone stale
             return self(image)
-        self._fused = self.fusion.denoise_view(self._checked(image), depth_m, camera)
+        self._fused = self.fusion.denoise_view(self._checked(image), depth_m, camera, t)
         try:
             return self(image)
         finally:

@@ -199,7 +199,8 @@ def run_recording(bag: Path, out: Path, options: RunOptions, *, denoiser=None, l
             if truth is not None:
                 return truth.clean(work.frame.index, (camera.height, camera.width))
             depth = work.depth
-            return denoiser.denoise_view(work.image, None if depth is None else depth * rec.rig.depth_scale, camera)
+            return denoiser.denoise_view(work.image, None if depth is None else depth * rec.rig.depth_scale, camera,
+                                         work.frame.t)
 
         chain = frame_chain(frame_source(frames, choice, camera, scale, total), preprocess, extractor.extract,
                             threaded=not options.serial, live=rec.frame_count is None)

@@ -80,7 +80,7 @@ class Counting:
     def reset(self):
         pass
 
-    def denoise_view(self, image, depth_m=None, camera=None):
+    def denoise_view(self, image, depth_m=None, camera=None, t=None):
         self.calls += 1
         return (image // 2 + self.calls).astype(np.uint8)
 

@@ -5,7 +5,7 @@ import pytest
 
 from denoise.evaluation import fit_gain_offset, ssim
 from denoise.fill import depth_fill, gauss_fill
-from denoise.fusion import CARRY, DotFusion, splat
+from denoise.fusion import CARRY, CARRY_INTERVAL_S, DotFusion, splat
 from denoise.registry import make_denoiser
 from denoise.synthetic import PlaneScene, dot_pattern, dotted_ir, render_plane, synthetic_albedo, synthetic_rig
 
@@ -118,3 +118,18 @@ def test_the_carried_share_keeps_a_surfaces_look_from_frame_to_frame():
     assert change[CARRY] < 0.6 * change[0.0]
     score = lambda image: ssim(fit_gain_offset(image, albedo, valid), albedo, valid)  # noqa: E731
     assert score(outputs[CARRY][-1]) > score(outputs[0.0][-1]) - 0.02
+
+
+def test_the_carried_share_is_measured_in_time_not_frames():
+    """At the 5 fps it was tuned at the stamps change nothing; at 30 Hz a frame keeps CARRY ** (1/6) of the last
+    output, so the running average spans the same seconds of the scene at any frame rate."""
+    rig, frames = wall_with_box(4, step=0.0)
+    plain, stamped = DotFusion(), DotFusion()
+    for i, (ir, depth, _) in enumerate(frames):
+        a = plain.denoise_view(ir, depth, rig.ir1)
+        b = stamped.denoise_view(ir, depth, rig.ir1, t=10.0 + i * CARRY_INTERVAL_S)
+        assert np.array_equal(a, b)
+    fusion = DotFusion()
+    shares = [fusion._carry_share(t) for t in (5.0, 5.0 + 1 / 30, 5.0 + 2 / 30, 6.0)]
+    assert shares[0] == CARRY and shares[1] == pytest.approx(CARRY ** (1 / 6)) == shares[2]
+    assert shares[3] == pytest.approx(CARRY ** ((1 - 2 / 30) / CARRY_INTERVAL_S))  # a gap keeps little

@@ -41,14 +41,15 @@ class CachedPreprocessing:
         self.inner.reset()
         self._next = 0
 
-    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None) -> np.ndarray:
+    def denoise_view(self, image: np.ndarray, depth_m: np.ndarray | None = None, camera=None,
+                     t: float | None = None) -> np.ndarray:
         if self.replaying:
             if self._next >= len(self._frames) or self._frames[self._next].shape != image.shape[:2]:
                 raise RuntimeError(f"{self.path}: the cached frames do not match this run's (delete the file)")
             out = self._frames[self._next]
         else:
             t0 = time.perf_counter()
-            out = self.inner.denoise_view(image, depth_m, camera)
+            out = self.inner.denoise_view(image, depth_m, camera, t)
             self._ms.append((time.perf_counter() - t0) * 1e3)
             self._frames.append(out)
         self._next += 1
