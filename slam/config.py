@@ -50,8 +50,10 @@ class SlamConfig:
     # (in seconds, not frames: at 30 Hz a one-frame minimum made every dark frame a keyframe, with too little parallax
     # between them to triangulate; docs/robustness.md "Keyframes at 30 Hz". At 5 fps they are one and ten frames)
     keyframe_tracked_ratio: float = 0.8  # new keyframe when tracked points drop below this share of the reference's
-    keyframe_min_interval_s: float = 0.2  # but not sooner after the last (ORB-SLAM's min frames, scaled by the rate;
-    # monocular only: an RGB-D keyframe's points come from its depth, and with it SQ1 30 Hz RGB-D went 1.9 -> 17 %)
+    keyframe_min_interval_s: float = 0.2  # but not sooner after the last (ORB-SLAM's min frames, scaled by the rate)
+    keyframe_weak_ratio: float = 0.25  # unless the frame keeps under this share of the most inliers a frame had
+    # against the reference (RGB-D, ORB-SLAM2's; without it the 0.2 s minimum took SQ1 30 Hz RGB-D 0.3 -> 16 %:
+    # docs/tracker-speed.md "Fewer RGB-D keyframes")
     keyframe_max_interval_s: float = 2.0  # and at the latest this long after it
     keyframe_min_tracked: int = 15
     # keyframe culling (ORB-SLAM's): a keyframe goes when this share of its points is seen by this many others.
@@ -77,11 +79,9 @@ class SlamConfig:
     init_min_depth_points: int = 100
     stereo_baseline: float = 0.095  # m, virtual stereo baseline of the depth factors (the D455's)
     depth_odometry: bool = True  # pose by point-to-plane ICP against the frame before (slam/depth_odometry.py)
-    depth_feature_agreement: float = 0.8  # the ICP pose stands if it keeps this share of the features' inliers
-    depth_converged_agreement: float = 0.0  # ... or this share, when ICP from the motion model and from the
-    depth_converged_m: float = 0.01  # features' pose end this close (m, deg): the depth has one clear minimum and
-    depth_converged_deg: float = 0.5  # the features' pose is off it, so the ICP pose needs only min_tracked inliers
-    # (0.5 let noisy dark-IR matches win corners at 30 Hz: SQ1 ELL 3.2 % of path, 1.9 % at 0; docs/robustness.md)
+    depth_feature_agreement: float = 0.8  # the ICP pose from the motion model stands at once if it keeps this share
+    # of the last frame's inliers; else the features seed ICP again (slam/system.py _track)
+    depth_turn_deg: float = 0.5  # ICP from the features' pose counts as a turn the motion model missed beyond this
 
     # local mapping
     triangulation_neighbours: int = 6

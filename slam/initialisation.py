@@ -212,7 +212,7 @@ class Initialisation:
         if found is not None:
             est, kf = found
             self._n_relocalisations += 1
-            self._ref_kf = kf
+            self._ref_kf, self._ref_best_inliers = kf, 0
             self.state = TrackingState.OK
             self._anchor = self._init_ref = None
             return self._accept(index, t, features, kp_depth, est, lat, relocalised=True)

@@ -32,16 +32,24 @@ class FrameRecord:
 
 
 
-def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig,
-                 needs_parallax: bool = True) -> bool:
+def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig, ref_best: int = 0,
+                 posed_by_depth: bool = False) -> bool:
     """Whether a tracked frame `since_s` seconds after the last keyframe becomes one: its tracked points dropped below
     a share of the reference keyframe's determined points, or the longest interval passed; never sooner than the
-    shortest interval. In seconds, so that one configuration serves every frame rate: at 30 Hz a dark frame tracks
-    under the ratio of the reference's points even one frame after it (median 0.69 on FB ELL: few matches, not an
-    old reference), and a one-frame minimum made nearly every frame a keyframe, too close to the last to triangulate
-    from. `needs_parallax` False (RGB-D: the points come from the depth) lifts the shortest interval."""
+    shortest interval, unless the tracking weakened: the frame keeps under `keyframe_weak_ratio` of `ref_best`, the
+    most inliers a frame has had against this reference (RGB-D; ORB-SLAM2's c1c. 0: never). In seconds, so that one
+    configuration serves every frame rate: at 30 Hz a dark frame tracks under the ratio of the reference's points
+    even one frame after it (median 0.69 on FB ELL: few matches, not an old reference), and a one-frame minimum made
+    nearly every frame a keyframe, too close to the last to triangulate from (monocular) and mapping every frame
+    (RGB-D). Dark RGB-D matches fade within frames of their keyframe, and below `min_tracked` the projector-fixed
+    ones pinned the pose at the reference (docs/tracker-speed.md "Fewer RGB-D keyframes"): the weak rule renews the
+    map from the depth before that."""
     c = config
-    if (needs_parallax and not reached(since_s, c.keyframe_min_interval_s)) or n_inliers < c.keyframe_min_tracked:
+    if n_inliers < c.keyframe_min_tracked and not posed_by_depth:
+        return False
+    if n_inliers < c.keyframe_weak_ratio * ref_best:
+        return True
+    if not reached(since_s, c.keyframe_min_interval_s):
         return False
     return n_inliers < c.keyframe_tracked_ratio * ref_tracked or reached(since_s, c.keyframe_max_interval_s)
 
@@ -99,10 +107,15 @@ class Keyframing:
     def _need_keyframe(self, t: float, est: FrameEstimate) -> bool:
         """ORB-SLAM's rule, simplified for synchronous mapping (keyframe_due). A point is determined by two views in
         monocular mode but by one with depth, so a fresh RGB-D keyframe's points count from the start (counting
-        only points seen twice left RGB-D with nothing to compare against: no keyframe until the longest interval)."""
+        only points seen twice left RGB-D with nothing to compare against: no keyframe until the longest interval).
+        RGB-D also keyframes early when the tracking weakens against the reference (its points come from the depth,
+        so a keyframe renews the map at once; monocular ones need parallax)."""
         ref_pts = self.map.keyframe_points(self._ref_kf)
         ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
-        return keyframe_due(t - self._last_kf_t, est.n_inliers, ref_tracked, self.config, self.mode == "mono")
+        if self.mode == "rgbd":
+            self._ref_best_inliers = max(self._ref_best_inliers, est.n_inliers)
+        return keyframe_due(t - self._last_kf_t, est.n_inliers, ref_tracked, self.config, self._ref_best_inliers,
+                            est.from_depth)
 
     def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
                          est: FrameEstimate) -> None:
@@ -146,6 +159,7 @@ class Keyframing:
             self.map.add_points(kf, new, X)
         self._ref_kf = kf
         self._last_kf_t = t
+        self._ref_best_inliers = 0
         self._record(FrameRecord(t, kf.id, np.eye(4), kf.local_scale))
         inserted_ms = (time.perf_counter() - t0) * 1e3
         with_image = self._image is not None

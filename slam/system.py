@@ -84,6 +84,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._last_inliers = 0  # pose inliers of the last tracked frame (0: none since (re)initialisation or loss)
         self._ref_kf: Keyframe | None = None
         self._last_kf_t = 0.0  # stamp of the last keyframe
+        self._ref_best_inliers = 0  # the most inliers a frame has had against the reference keyframe (RGB-D)
         self._latency: dict[str, array] = {}  # stage -> every frame's ms, packed (a long run keeps them all)
         self._init_mapping(concurrent_mapping)
         self._loop_closed = False  # whether the last keyframe's mapping closed a loop
@@ -259,6 +260,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         self._velocity = None
         self._ref_kf = kf
         self._last_kf_t = kf.t
+        self._ref_best_inliers = 0
         self._record(FrameRecord(kf.t, kf.id, np.eye(4), kf.local_scale))
         self._tracks = self._keyframe_tracks(kf)
         self._candidates = self._new_candidates(kf, None) if self._image is not None else None
@@ -306,24 +308,22 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
             lat.update({k: lat.get(k, 0.0) + v for k, v in described.latency_ms.items()})
             if est is None or described.n_inliers > est.n_inliers:
                 est = described
-        if est.n_inliers < c.min_tracked:
-            return self._lost(index, t, features, est, lat)
-        # ICP again from the features' pose (the motion model missed a turn, or put ICP in a wrong minimum). An ICP
-        # pose, from either start, is kept when it explains the features about as well as their own pose does, or,
-        # when both starts converged to one pose, when it keeps a smaller share: noisy matches let PnP fit its own
-        # pose best
+        # ICP again from the features' pose, for a turn the motion model missed: where that ICP turned otherwise,
+        # the ICP pose more features agree with stands. Where it turned alike it differs only along what the depth
+        # leaves free, which keeps its start's guess, and the features' guess was the worse one. The features' own
+        # pose stands only without an ICP pose: on few dark matches it fitted the projector's fixed pattern (the
+        # reference keyframe's pose) or noise, and with an older reference that held RGB-D still
+        # (docs/tracker-speed.md "Fewer RGB-D keyframes")
         candidates = [est_predicted] if est_predicted is not None else []
-        T_depth = self._depth_odometry(index, t, est.T_world_cam, lat)
-        share = c.depth_feature_agreement
-        if T_depth is not None:
+        T_depth = self._depth_odometry(index, t, est.T_world_cam, lat) if est.n_inliers >= c.min_tracked else None
+        if T_depth is not None and (T_depth_predicted is None or self._turned_otherwise(T_depth, T_depth_predicted)):
             est_depth = self._tracker.associate(features, T_depth, self._ref_kf, fixed)
             lat.update({k: lat.get(k, 0.0) + v for k, v in est_depth.latency_ms.items()})
             candidates.append(est_depth)
-            if T_depth_predicted is not None and self._same_pose(T_depth, T_depth_predicted):
-                share = c.depth_converged_agreement
-        agreeing = [e for e in candidates if e.n_inliers >= max(c.min_tracked, share * est.n_inliers)]
-        if agreeing:
-            est = max(agreeing, key=lambda e: e.n_inliers)
+        if candidates:
+            est = max(candidates, key=lambda e: e.n_inliers)
+        elif est.n_inliers < c.min_tracked:
+            return self._lost(index, t, features, est, lat)
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
 
     def _follow(self, index: int, t: float, features: Features, fixed: np.ndarray | None,
@@ -353,11 +353,9 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
             lat.update({k: lat.get(k, 0.0) + v for k, v in est.latency_ms.items()})
         return est
 
-    def _same_pose(self, T_a: np.ndarray, T_b: np.ndarray) -> bool:
-        D = invert(T_a) @ T_b
-        c = self.config
-        return bool(np.linalg.norm(D[:3, 3]) <= c.depth_converged_m
-                    and np.degrees(rotation_angle(D[:3, :3])) <= c.depth_converged_deg)
+    def _turned_otherwise(self, T_a: np.ndarray, T_b: np.ndarray) -> bool:
+        R = T_a[:3, :3].T @ T_b[:3, :3]
+        return bool(np.degrees(rotation_angle(R)) > self.config.depth_turn_deg)
 
     def _depth_odometry(self, index: int, t: float, T_guess: np.ndarray, lat: dict[str, float]) -> np.ndarray | None:
         """T_world_cam by ICP against the frame before, from T_guess (directions the geometry leaves free keep the
