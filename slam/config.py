@@ -79,9 +79,8 @@ class SlamConfig:
     init_min_depth_points: int = 100
     stereo_baseline: float = 0.095  # m, virtual stereo baseline of the depth factors (the D455's)
     depth_odometry: bool = True  # pose by point-to-plane ICP against the frame before (slam/depth_odometry.py)
-    depth_feature_agreement: float = 0.8  # the ICP pose from the motion model stands at once if it keeps this share
-    # of the last frame's inliers; else the features seed ICP again (slam/system.py _track)
-    depth_turn_deg: float = 0.5  # ICP from the features' pose counts as a turn the motion model missed beyond this
+    depth_feature_agreement: float = 0.8  # the ICP pose from the motion model stands if it keeps this share of the
+    # last frame's inliers, and against ICP from the features' pose if it keeps this share of that one's
 
     # local mapping
     triangulation_neighbours: int = 6

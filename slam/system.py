@@ -36,7 +36,7 @@ from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
 from slam.depth_odometry import DepthPyramid, align, depth_pyramid
 from slam.frame_timing import RecentFrames, share_of, weight_over
-from slam.geometry import invert, rotation_angle
+from slam.geometry import invert
 from slam.initialisation import Initialisation, InitReference, LossAnchor
 from slam.keyframing import FrameRecord, Keyframing
 from slam.local_mapping import LocalMapper
@@ -308,20 +308,22 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
             lat.update({k: lat.get(k, 0.0) + v for k, v in described.latency_ms.items()})
             if est is None or described.n_inliers > est.n_inliers:
                 est = described
-        # ICP again from the features' pose, for a turn the motion model missed: where that ICP turned otherwise,
-        # the ICP pose more features agree with stands. Where it turned alike it differs only along what the depth
-        # leaves free, which keeps its start's guess, and the features' guess was the worse one. The features' own
-        # pose stands only without an ICP pose: on few dark matches it fitted the projector's fixed pattern (the
-        # reference keyframe's pose) or noise, and with an older reference that held RGB-D still
-        # (docs/tracker-speed.md "Fewer RGB-D keyframes")
-        candidates = [est_predicted] if est_predicted is not None else []
+        # ICP again from the features' pose (the motion model missed a turn, or put ICP in a wrong minimum). That pose
+        # keeps the features' guess along what the depth leaves free, and PnP fits its own pose best on noisy
+        # matches, so it must beat the motion model's ICP pose as the features' pose once had to: the motion model's
+        # keeps under `depth_feature_agreement` of its inliers. The features' own pose stands only without an ICP
+        # pose: on few dark matches it fitted the projector's fixed pattern (the reference keyframe's pose) or
+        # noise, which with an older reference held RGB-D still (docs/tracker-speed.md "Fewer RGB-D keyframes")
+        icp = est_predicted
         T_depth = self._depth_odometry(index, t, est.T_world_cam, lat) if est.n_inliers >= c.min_tracked else None
-        if T_depth is not None and (T_depth_predicted is None or self._turned_otherwise(T_depth, T_depth_predicted)):
+        if T_depth is not None:
             est_depth = self._tracker.associate(features, T_depth, self._ref_kf, fixed)
             lat.update({k: lat.get(k, 0.0) + v for k, v in est_depth.latency_ms.items()})
-            candidates.append(est_depth)
-        if candidates:
-            est = max(candidates, key=lambda e: e.n_inliers)
+            if icp is None or (est_depth.n_inliers >= c.min_tracked
+                               and icp.n_inliers < c.depth_feature_agreement * est_depth.n_inliers):
+                icp = est_depth
+        if icp is not None:
+            est = icp
         elif est.n_inliers < c.min_tracked:
             return self._lost(index, t, features, est, lat)
         return self._accept(index, t, features, kp_depth, est, lat, relocalised=False)
@@ -352,10 +354,6 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         if est is not None:
             lat.update({k: lat.get(k, 0.0) + v for k, v in est.latency_ms.items()})
         return est
-
-    def _turned_otherwise(self, T_a: np.ndarray, T_b: np.ndarray) -> bool:
-        R = T_a[:3, :3].T @ T_b[:3, :3]
-        return bool(np.degrees(rotation_angle(R)) > self.config.depth_turn_deg)
 
     def _depth_odometry(self, index: int, t: float, T_guess: np.ndarray, lat: dict[str, float]) -> np.ndarray | None:
         """T_world_cam by ICP against the frame before, from T_guess (directions the geometry leaves free keep the

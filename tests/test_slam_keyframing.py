@@ -33,8 +33,18 @@ def test_no_keyframe_sooner_than_the_shortest_interval_however_few_points_are_tr
     assert not keyframe_due(5 / 30, 20, 80, CONFIG)
     assert keyframe_due(6 / 30, 20, 80, CONFIG)
     assert keyframe_due(0.2 - 1e-6, 20, 80, CONFIG)  # the 5 Hz interval, rounded down in the stamps
-    assert keyframe_due(1 / 30, 20, 80, CONFIG, needs_parallax=False)  # RGB-D: its points come from the depth
     assert not keyframe_due(0.2, 10, 80, CONFIG)  # too few tracked: the frame is nearly lost, not a keyframe
+
+
+def test_rgbd_tracking_that_weakens_against_its_reference_makes_a_keyframe_before_the_shortest_interval():
+    """Dark RGB-D matches fade within frames of their keyframe: under a quarter of the most a frame tracked against
+    the reference, the frame renews the map from its depth at once; a depth-posed frame even with fewer than
+    keyframe_min_tracked (its pose does not rest on them). Monocular (no best count) waits as before."""
+    assert not keyframe_due(2 / 30, 30, 900, CONFIG, ref_best=100)
+    assert keyframe_due(2 / 30, 24, 900, CONFIG, ref_best=100)
+    assert not keyframe_due(2 / 30, 10, 900, CONFIG, ref_best=100)  # the features posed it: nearly lost
+    assert keyframe_due(2 / 30, 10, 900, CONFIG, ref_best=100, posed_by_depth=True)
+    assert not keyframe_due(2 / 30, 24, 900, CONFIG)
 
 
 def test_the_longest_interval_makes_a_keyframe_at_ten_5_hz_frames_and_sixty_30_hz_ones():

@@ -321,25 +321,23 @@ def test_features_fixed_in_the_image_do_not_hold_the_camera_still(world):
 
 
 @pytest.mark.slow
-def test_a_depth_pose_both_icp_starts_agree_on_stands_against_noisy_features(world):
-    """Features as poor as denoised dark IR (3 px noise, 40 % outliers): PnP fits its own pose best, so the ICP pose
-    keeps fewer of its inliers though it is the better one. Where ICP from the motion model and from the features'
-    pose converge to one pose, a smaller share suffices; with that share as strict as otherwise, the error doubles
-    (the mean over three sequences)."""
+def test_the_depth_pose_stands_against_noisy_features(world):
+    """Features as poor as denoised dark IR (3 px noise, 40 % outliers): PnP fits its own pose best, so an ICP pose
+    keeps fewer of its inliers though it is the better one. The ICP pose stands on every frame that has one, and
+    the error is well under the features' own (depth odometry off), the mean over three sequences."""
     poor = SensorModel(max_features=250, pixel_noise=3.0, descriptor_noise=0.8, outlier_fraction=0.4)
     gt = decimate(make_trajectory("sq1", CENTRE, HALF, TARGET, seed=1), EVERY)
-    rmse, posed = {}, {}
-    for share in (SlamConfig().depth_converged_agreement, SlamConfig().depth_feature_agreement):
+    rmse = {}
+    for odometry in (True, False):
         for seed in (3, 4, 5):  # one run is an anecdote: a different draw in one corner changes the rest
-            slam = Slam(CAM, "rgbd", SlamConfig(depth_converged_agreement=share))
+            slam = Slam(CAM, "rgbd", SlamConfig(depth_odometry=odometry))
             results = [slam.process(f.t, f.features, f.depth) for f in sequence(world, CAM, gt, poor, seed=seed,
                                                                                  with_depth=True)]
             assert sum(r.state is TrackingState.OK for r in results) >= 0.9 * len(results)
-            rmse.setdefault(share, []).append(ate(gt, slam.trajectory(), "se3").stats.rmse)
-            posed.setdefault(share, []).append(slam.stats.n_depth_posed)
-    default, strict = SlamConfig().depth_converged_agreement, SlamConfig().depth_feature_agreement
-    assert np.mean(rmse[default]) < 0.6 * np.mean(rmse[strict]), rmse
-    assert np.sum(posed[default]) > np.sum(posed[strict]), posed
+            rmse.setdefault(odometry, []).append(ate(gt, slam.trajectory(), "se3").stats.rmse)
+            if odometry:
+                assert slam.stats.n_depth_posed >= slam.stats.n_tracked - 2  # the first frame has no ICP pose
+    assert np.mean(rmse[True]) < 0.5 * np.mean(rmse[False]), rmse
 
 
 def test_monocular_initialisation_ignores_pairs_fixed_in_the_image(world):
