@@ -52,8 +52,8 @@ class SlamConfig:
     keyframe_tracked_ratio: float = 0.8  # new keyframe when tracked points drop below this share of the reference's
     keyframe_min_interval_s: float = 0.2  # but not sooner after the last (ORB-SLAM's min frames, scaled by the rate)
     keyframe_weak_ratio: float = 0.25  # unless the frame keeps under this share of the most inliers a frame had
-    # against the reference (RGB-D, ORB-SLAM2's; without it the 0.2 s minimum took SQ1 30 Hz RGB-D 0.3 -> 16 %:
-    # docs/tracker-speed.md "Fewer RGB-D keyframes")
+    # against the reference (RGB-D, ORB-SLAM2's: the depth renews the map before dark matches fade; docs/tracker-speed.md
+    # "Fewer RGB-D keyframes")
     keyframe_max_interval_s: float = 2.0  # and at the latest this long after it
     keyframe_min_tracked: int = 15
     # keyframe culling (ORB-SLAM's): a keyframe goes when this share of its points is seen by this many others.

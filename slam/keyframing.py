@@ -36,14 +36,12 @@ def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamC
                  posed_by_depth: bool = False) -> bool:
     """Whether a tracked frame `since_s` seconds after the last keyframe becomes one: its tracked points dropped below
     a share of the reference keyframe's determined points, or the longest interval passed; never sooner than the
-    shortest interval, unless the tracking weakened: the frame keeps under `keyframe_weak_ratio` of `ref_best`, the
-    most inliers a frame has had against this reference (RGB-D; ORB-SLAM2's c1c. 0: never). In seconds, so that one
-    configuration serves every frame rate: at 30 Hz a dark frame tracks under the ratio of the reference's points
-    even one frame after it (median 0.69 on FB ELL: few matches, not an old reference), and a one-frame minimum made
-    nearly every frame a keyframe, too close to the last to triangulate from (monocular) and mapping every frame
-    (RGB-D). Dark RGB-D matches fade within frames of their keyframe, and below `min_tracked` the projector-fixed
-    ones pinned the pose at the reference (docs/tracker-speed.md "Fewer RGB-D keyframes"): the weak rule renews the
-    map from the depth before that."""
+    shortest interval, unless the tracking weakened: under `keyframe_weak_ratio` of `ref_best`, the most inliers a
+    frame has had against this reference (RGB-D, ORB-SLAM2's; 0: never), which a depth-posed frame may be with fewer
+    than `keyframe_min_tracked`. In seconds, so that one configuration serves every frame rate: at 30 Hz a dark frame
+    tracks under the ratio one frame after a keyframe (few matches, not an old reference), and a one-frame minimum
+    made nearly every frame a keyframe (docs/robustness.md "Keyframes at 30 Hz", docs/tracker-speed.md "Fewer RGB-D
+    keyframes")."""
     c = config
     if n_inliers < c.keyframe_min_tracked and not posed_by_depth:
         return False

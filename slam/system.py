@@ -14,7 +14,8 @@ points (slam/optical_flow.py).
 In RGB-D mode a frame is first posed by depth odometry (ICP against the frame before, from the motion model), which
 the projector keeps working in the dark; the features then only find their map points, and the pose stands if they
 keep enough of the last frame's inliers. Otherwise the feature tracker runs as in monocular mode and ICP is retried
-from its pose; the ICP pose is kept where the features agree with it.
+from its pose. An ICP pose beats the features' own, and ICP from their pose replaces the motion model's ICP pose
+only where that one keeps clearly fewer of the features (docs/tracker-speed.md "Fewer RGB-D keyframes").
 
 Making a map (slam/initialisation.py), keyframes (slam/keyframing.py) and running their mapping
 (slam/mapping_thread.py) are mixins of Slam, sharing its state.
