@@ -223,11 +223,11 @@ def test_ir_fusion_reads_depth_in_monocular_mode(tmp_path, monkeypatch):
 
     seen, fuse = [], DotFusion.denoise_view
     monkeypatch.setattr(DotFusion, "denoise_view",
-                        lambda self, image, depth_m=None, camera=None: seen.append(depth_m is not None and
-                                                                                   (depth_m > 0).mean() > 0.5)
-                        or fuse(self, image, depth_m, camera))
+                        lambda self, image, depth_m=None, camera=None, t=None: seen.append(
+                            depth_m is not None and (depth_m > 0).mean() > 0.5 and t is not None)
+                        or fuse(self, image, depth_m, camera, t))
     assert run(SAMPLE, "--frontend", "ir-fusion", "--mode", "mono", "--max-frames", "3", "--out", tmp_path / "m") == 0
-    assert seen == [True, True, True]  # every frame came with its depth (metres, at the image's size)
+    assert seen == [True, True, True]  # every frame came with its depth (metres, at the image's size) and stamp
 
 
 @pytest.mark.slow
