@@ -26,8 +26,8 @@ def main() -> int:
     decisions, flow = [], [0, 0]
     due, follow = slam.keyframing.keyframe_due, slam.system.follow
 
-    def counted_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig, ref_best: int = 0) -> bool:
-        made = due(since_s, n_inliers, ref_tracked, config, ref_best)
+    def counted_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig, *rest) -> bool:
+        made = due(since_s, n_inliers, ref_tracked, config, *rest)
         decisions.append(dict(since_s=since_s, n_inliers=n_inliers, ref_tracked=ref_tracked, keyframe=made,
                               ratio=n_inliers < config.keyframe_tracked_ratio * ref_tracked))
         return made

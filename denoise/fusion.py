@@ -31,8 +31,9 @@ OUTPUT_MEAN = 0.45  # the filled image is scaled to this mean brightness
 MIN_INLIER_SHARE = 0.7  # of the frame's depth points that must find their surface for an alignment to be kept
 FLAT_FIELD_PRIOR = 3.0  # frames' worth of the typical brightness a dot's running mean starts from
 EXPOSURE_MEAN = 0.35  # each frame's samples are brought to one exposure first (denoise.exposure)
-CARRY = 0.95  # share of the last output, moved into the frame, kept where it lands on the surface (DotFusion._carried),
-CARRY_INTERVAL_S = 0.2  # per this much time: the 5 fps it was tuned at; a frame dt apart keeps CARRY ** (dt / this)
+CARRY = 0.95  # share of the last output, moved into the frame, kept where it lands on the surface (DotFusion._carried)
+CARRY_INTERVAL_S = 0.2  # CARRY is per this much time (the 5 fps it was tuned at): a frame dt later keeps
+# CARRY ** (dt / 0.2)
 # (per frame, a 30 Hz recording kept 0.7 s of the scene where 5 fps keeps 4 s, and monocular SLAM on ir-fusion at
 # 30 Hz FB ELL collapsed: 10.0 % of path against 2.1 % in time; docs/robustness.md)
 
