@@ -11,6 +11,7 @@ from datasets.atomic import atomic_write_text
 
 STILL_SHARE = 0.25  # of the true path: an aligned estimate that covers less held still
 STILL_RMSE_SHARE = 0.3  # of a standing-still estimate's RMSE: an estimate that scores worse explains little motion
+MIN_PATH_M = 0.01  # a true path shorter than this: the camera stood still
 
 
 @dataclass
@@ -34,8 +35,14 @@ class Accuracy:
         quarter of the true path (it followed features fixed to the camera: projector dots, or their residue), or
         its RMSE is over 0.3 of an estimate's that stood at the path's centre (a monocular map that collapsed, whose
         scale shrank along the run until the one Sim(3) alignment inflated its jitter into a path)."""
-        return (self.estimated_path_length < STILL_SHARE * self.path_length
-                or self.ate_rmse > STILL_RMSE_SHARE * self.still_rmse)
+        return not self.stood_still and (self.estimated_path_length < STILL_SHARE * self.path_length
+                                         or self.ate_rmse > STILL_RMSE_SHARE * self.still_rmse)
+
+    @property
+    def stood_still(self) -> bool:
+        """The true camera did not move (a recording of a camera on a stand): there is no path to share the error
+        with, nor one to have held still against."""
+        return self.path_length < MIN_PATH_M
 
 
 @dataclass
@@ -117,6 +124,9 @@ class RunReport:
                 f"tracked {self.tracked_share:.0%}")
         if self.accuracy is not None:
             a = self.accuracy
+            if a.stood_still:
+                text += f", ATE RMSE {a.ate_rmse:.3f} m ({a.alignment}; the true camera stood still)"
+                return text
             text += f", ATE RMSE {a.ate_rmse:.3f} m ({a.alignment}, {a.ate_rmse / a.path_length:.1%} of path)"
             if a.estimated_path_length < STILL_SHARE * a.path_length:
                 text += (f"; but the estimate moved {a.estimated_path_length:.2f} m of the true {a.path_length:.2f} m: "

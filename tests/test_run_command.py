@@ -1,6 +1,7 @@
 """`slam run` as a user meets it: the mode it picks, where it writes, what its report and console say, how fast it
 rejects a mistake."""
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -245,7 +246,8 @@ def test_ctrl_c_stops_a_threaded_run_promptly_and_keeps_its_frames(tmp_path):
                             stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert proc.stdout.readline().startswith("slam run: mode rgbd")
-    time.sleep(12.0)  # the model loaded and frames tracked
+    # the model loaded and frames tracked: 12 s on an idle machine, longer in proportion on a loaded one
+    time.sleep(12.0 * max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1)))
     proc.send_signal(signal.SIGINT)
     sent = time.monotonic()
     stdout, stderr = proc.communicate(timeout=120)

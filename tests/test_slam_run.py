@@ -62,8 +62,8 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capsys, argv, message):
 def test_headline_says_when_the_estimate_held_still():
     from slam.run_report import Accuracy, RunReport
 
-    def headline(moved, still_rmse=float("nan")):
-        acc = Accuracy("se3", 0.6, 0.5, 0.1, 0.01, 1.0, 60, 2.16, moved, still_rmse)
+    def headline(moved, still_rmse=float("nan"), path=2.16):
+        acc = Accuracy("se3", 0.6, 0.5, 0.1, 0.01, 1.0, 60, path, moved, still_rmse)
         return RunReport(bag="s.bag", frontend="clear-ir", features="orb", mode="rgbd", frames=60, tracked=60,
                          keyframes=2, map_points=10, initialised_at_frame=0, lost=0, relocalisations=0,
                          loops_accepted=0, loops_rejected=0, loop_closure="on", interrupted=False,
@@ -73,6 +73,9 @@ def test_headline_says_when_the_estimate_held_still():
     assert "held still" not in headline(2.0)
     assert "explains little of the motion" in headline(2.0, still_rmse=0.9)  # 0.6 m against standing still's 0.9
     assert "explains little" not in headline(2.0, still_rmse=3.0)
+    # a camera on a stand (the first second of a recording): no share of a path, no verdict against it
+    standing = headline(0.05, still_rmse=0.0, path=0.0)
+    assert "the true camera stood still" in standing and "held still" not in standing and "of path" not in standing
 
 
 def test_report_counts_reinitialisations_beside_losses_and_old_reports_still_tabulate():
