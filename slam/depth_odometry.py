@@ -29,6 +29,9 @@ class DepthOdometryOptions:
     turn_step_dps: float = 15.0  # × the frame interval: 3° steps at 5 fps, 0.5° at 30 Hz
     min_inlier_share: float = 0.7  # of the current frame's points, at the finest level
     min_constraint: float = 0.018  # eigenvalue of the per-point information below which a direction is left free
+    min_level_points: int = 200  # a coarse level with fewer valid pixels in either frame is skipped: at 3 m the
+    # coarsest (40×30) kept 40 of its 1200 pixels (noisy far depth fails the one-surface test of _halve), and ICP
+    # there gave no pose on 40 of the first 60 frames of the paper's FB in test-lab, the camera standing still
 
 
 @dataclass
@@ -196,6 +199,8 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
     step = None
     last = len(reference.levels) - 1
     for i, (ref, cur) in enumerate(zip(reference.levels, current.levels)):
+        if i < last and min(ref.valid.sum(), cur.valid.sum()) < options.min_level_points:
+            continue
         stride = options.source_stride if i == last else 1
         src = cur.sources(stride)
         # the coarse levels have too few points to tell a free direction: they step freely, the finest level decides

@@ -136,3 +136,23 @@ def test_halving_does_not_average_across_a_depth_edge():
 def test_se3_log_inverts_se3_exp():
     for xi in (np.array([0.1, -0.2, 0.3, 1.0, 2.0, 3.0]), np.array([0.0, 0.0, 0.0, 0.5, 0.0, 0.0])):
         assert np.allclose(se3_log(se3_exp(xi)), xi, atol=1e-9)
+
+
+def test_a_coarse_level_too_sparse_to_align_is_skipped_not_fatal():
+    """Far, noisy depth leaves the coarsest level nearly empty (_halve drops what is not one surface): ICP starts at
+    the first level with enough points instead of giving no pose."""
+    T_a = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
+    step = se3_exp(np.array([0.0, 0.0, 0.0, 0.03, 0.0, 0.08]))
+
+    def sparse(pyramid):
+        coarse = pyramid.levels[0]
+        keep = np.zeros_like(coarse.valid)
+        keep[tuple(np.argwhere(coarse.valid)[:5].T)] = True  # five pixels: under the six ICP needs
+        return depth_odometry.DepthPyramid([depth_odometry.DepthLevel(coarse.K, coarse.vertex, coarse.normal, keep),
+                                            *pyramid.levels[1:]])
+
+    ref, cur = sparse(pyramid_at(T_a, 1)), sparse(pyramid_at(T_a @ step, 2))
+    assert not align(ref, cur, np.eye(4), DepthOdometryOptions(min_level_points=0)).ok
+    result = align(ref, cur, np.eye(4))
+    t_err, r_err = errors(result.T_ref_cur, step)
+    assert result.ok and t_err < 0.005 and r_err < 0.1, (t_err, r_err)
