@@ -3,8 +3,9 @@
 The D455's depth comes from matching its two IR images on the projector's dots, so it stays dense in the dark, where
 the denoised IR gives few repeatable corners. Projective data association over a coarse-to-fine pyramid
 (KinectFusion, Newcombe et al. 2011) and the linearised point-to-plane error (Low 2004), Huber-weighted at a robust
-scale of the residuals. Along a direction the geometry leaves unconstrained (sliding along a wall) the guess is kept;
-a guess the motion model got wrong by a turn step is first re-turned by a coarse yaw search.
+scale of the residuals. Along a direction the geometry leaves unconstrained (sliding along a wall) the guess is kept and
+returned as free, for the features to decide; a guess the motion model got wrong by a turn step is first re-turned by
+a coarse yaw search.
 """
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ class DepthAlignment:
     rmse_m: float
     constraint: float  # smallest eigenvalue of the per-point information matrix
     ok: bool
+    free: np.ndarray  # 6×k basis of the twists (ω, v) of T_ref_cur ← exp(δ)·T_ref_cur the geometry leaves free
 
 
 def _halve(z: np.ndarray) -> np.ndarray:
@@ -207,7 +209,7 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
         step = _iterate(ref, src, T, options.iterations[i], options.max_distance_m[i],
                         options.min_constraint if i == last else 0.0)
         if step is None:
-            return DepthAlignment(T0.copy(), 0, 0.0, np.inf, 0.0, False)
+            return DepthAlignment(T0.copy(), 0, 0.0, np.inf, 0.0, False, np.eye(6))
         T = step.T
     free = step.eigval < options.min_constraint
     if free.any():  # early steps, before the rotation was right, may have moved along a free direction: undo that
@@ -221,4 +223,4 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
     # wrong (the start and end of a turn); a free translation keeps the guess's speed, which a robot holds
     turn_free = bool(np.any(np.linalg.norm(step.eigvec[:3, free], axis=0) > 0.5))
     return DepthAlignment(step.T, step.n_inliers, share, step.rmse_m, float(step.eigval[0]),
-                          share >= options.min_inlier_share and not turn_free)
+                          share >= options.min_inlier_share and not turn_free, step.eigvec[:, free])

@@ -100,6 +100,15 @@ def se3_exp(xi: np.ndarray) -> np.ndarray:
     return T
 
 
+def adjoint(T: np.ndarray) -> np.ndarray:
+    """6×6 adjoint of a rigid transform on twists (ω, v): exp(adjoint(T)·ξ) = T·exp(ξ)·T⁻¹."""
+    R, t = T[:3, :3], T[:3, 3]
+    A = np.zeros((6, 6))
+    A[:3, :3] = A[3:, 3:] = R
+    A[3:, :3] = skew(t) @ R
+    return A
+
+
 def se3_log(T: np.ndarray) -> np.ndarray:
     """Twist (ω, v) of a 4×4 rigid transform: the inverse of se3_exp."""
     omega = cv2.Rodrigues(np.ascontiguousarray(T[:3, :3], np.float64))[0].ravel()

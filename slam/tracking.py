@@ -201,19 +201,24 @@ class Tracker:
         lat = {"pnp": (t1 - t0) * 1e3, "search_local_map": (time.perf_counter() - t1) * 1e3}
         return FrameEstimate(T, kp, pt, len(kp) + len(consensus), lat, image_fixed=image_fixed, followed=followed)
 
-    def associate(self, features: Features, T_world_cam: np.ndarray, ref: Keyframe,
+    def associate(self, features: Features, T_world_cam: np.ndarray, free: np.ndarray, ref: Keyframe,
                   image_fixed: np.ndarray | None = None) -> FrameEstimate:
         """Map points matched to the keypoints at a pose known from elsewhere (depth odometry): one tight guided
-        search and a χ² gate, no pose estimation, so the pose stays what the depth says. Image-fixed keypoints
-        (image_fixed_keypoints) take no part, and the estimate carries them so no map point is made of them."""
+        search and a χ² gate. The pose stays what the depth says, except along `free` (6×k twists of T_cam_world
+        ← exp(δ)·T_cam_world the depth leaves free, e.g. sliding along a wall), which the matches decide by a
+        motion-only BA within that span: the depth kept the motion model's guess there, and a guess kept frame after
+        frame carries a wrong speed on forever. Image-fixed keypoints (image_fixed_keypoints) take no part, and the
+        estimate carries them so no map point is made of them."""
         c, P = self.config, self.map.points
         t0 = time.perf_counter()
         pids = self.local_map(ref)
         t1 = time.perf_counter()
         among = None if image_fixed is None else np.flatnonzero(~image_fixed)
         kp, pt, visible = self._search(features, T_world_cam, pids, c.refine_radius, among=among)
-        chi2, z = reprojection_chi2(self.K, invert(T_world_cam), P.position[pt], features.keypoints[kp].astype(
-            np.float64), c.pixel_sigma)
+        uv = features.keypoints[kp].astype(np.float64)
+        if free.shape[1] and len(kp) >= c.min_tracked:
+            T_world_cam, _ = refine_pose(self.K, T_world_cam, P.position[pt], uv, c.pixel_sigma, basis=free)
+        chi2, z = reprojection_chi2(self.K, invert(T_world_cam), P.position[pt], uv, c.pixel_sigma)
         inl = (chi2 < CHI2_2D) & (z > 0)
         P.n_visible[visible] += 1
         P.n_found[pt[inl]] += 1

@@ -104,6 +104,9 @@ def test_a_direction_the_geometry_leaves_free_keeps_the_guess():
     moved = result.T_ref_cur[:3, 3]
     assert moved[2] == pytest.approx(0.05, abs=0.004)  # along the wall's normal: measured
     assert moved[0] == pytest.approx(-0.04, abs=0.004)  # along the wall: the guess, not a slide anywhere else
+    in_free = lambda twist: np.linalg.norm(result.free.T @ twist)  # share of a unit twist within the free span
+    assert in_free(np.array([0.0, 0, 0, 1, 0, 0])) > 0.95  # sliding sideways is handed on as free ...
+    assert in_free(np.array([0.0, 0, 0, 0, 0, 1])) < 0.05  # ... the distance to the wall is not
 
 
 def test_a_frame_without_depth_is_refused_not_guessed():

@@ -13,7 +13,7 @@ from frontend.features import Features
 from frontend.matching import best_per_group
 from slam.depth import depth_at_keypoints
 from slam.evaluation import ate
-from slam.geometry import invert, project, rotation_angle, se3_exp, similarity, split_similarity
+from slam.geometry import adjoint, invert, project, rotation_angle, se3_exp, similarity, split_similarity
 from slam.loop_consistency import LoopMeasurement, consistency_graph, maximum_clique
 from slam.map import Map
 from slam.matcher import NearestNeighbourMatcher, radius_pairs
@@ -209,6 +209,36 @@ def test_pnp_and_motion_only_ba_reject_outliers():
     uv_bad = np.vstack([uv, rng.uniform(0, 480, (5, 2))])
     T_ref, inl = refine_pose(K, start, X_bad, uv_bad)
     assert np.linalg.norm(T_ref[:3, 3] - T[:3, 3]) < 0.005 and inl[60:600].mean() > 0.95 and not inl[600:].any()
+
+
+def test_adjoint_moves_a_twist_between_frames():
+    T = se3_exp(np.array([0.3, -0.2, 0.5, 1.0, -2.0, 0.5]))
+    xi = np.array([0.01, 0.02, -0.03, 0.05, -0.01, 0.02])
+    np.testing.assert_allclose(se3_exp(adjoint(T) @ xi), T @ se3_exp(xi) @ invert(T), atol=1e-12)
+
+
+def test_associate_lets_the_matches_decide_only_what_the_depth_leaves_free():
+    """Depth odometry says where the camera is except sideways (a wall ahead); the pose it hands on is 3 cm off
+    sideways and 2 cm off forward. The matches move it back sideways, within the free span, and leave forward as the
+    depth said; with nothing free the pose stays as given."""
+    from slam.config import SlamConfig
+    from slam.tracking import Tracker
+
+    rng = np.random.default_rng(8)
+    m, kf, desc, T_true, uv_true, _ = missed_turn(rng, 300)
+    inside = np.all((uv_true > 5) & (uv_true < [635, 475]), axis=1)
+    features = Features(uv_true[inside].astype(np.float32), np.ones(inside.sum(), np.float32),
+                        noisy(rng, desc[inside], 0.1), False, (640, 480))
+    T_given = T_true @ se3_exp(np.array([0.0, 0, 0, 0.03, 0, 0.02]))  # in the camera: 3 cm right, 2 cm forward
+    sideways = np.array([[0.0, 0, 0, 1, 0, 0]]).T  # a twist of T_cam_world ← exp(δ)·T_cam_world: along camera x
+    tracker = Tracker(m, K, SlamConfig(), NearestNeighbourMatcher())
+    est = tracker.associate(features, T_given, sideways, kf)
+    off = (invert(T_true) @ est.T_world_cam)[:3, 3]
+    assert abs(off[0]) < 0.002 and off[2] == pytest.approx(0.02, abs=1e-6)
+    assert est.n_inliers > 0.8 * inside.sum()  # the rest lay beyond the search radius of the pose given
+    held = tracker.associate(features, T_given, np.zeros((6, 0)), kf)
+    np.testing.assert_array_equal(held.T_world_cam, T_given)
+    assert held.n_inliers < 0.5 * est.n_inliers  # 3 cm off, most matches fail the χ² gate
 
 
 # ---- map bookkeeping --------------------------------------------------------------------------------------------
