@@ -5,10 +5,12 @@ Huber-weighted reprojection errors, four rounds with outliers re-classified by �
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
-from slam.geometry import invert, se3_exp
+from slam.geometry import invert, se3_exp, se3_log
 
 CHI2_2D = 5.991  # 95 % χ², 2 dof
 
@@ -41,8 +43,18 @@ def reprojection_chi2(K: np.ndarray, T_cam_world: np.ndarray, X_world: np.ndarra
     return np.sum(e * e, axis=1) / sigma**2, z
 
 
+@dataclass(frozen=True)
+class SubspacePrior:
+    """Restricts a motion-only BA to the twists (ω, v) in `basis` (6×k, for T_cam_world ← exp(δ)·T_cam_world), with
+    a Gaussian prior of standard deviation `sigma` (in the basis' units) at `T_cam_world` along them."""
+
+    basis: np.ndarray
+    T_cam_world: np.ndarray
+    sigma: float
+
+
 def _gauss_newton(K: np.ndarray, T_cam_world: np.ndarray, X: np.ndarray, uv: np.ndarray, sigma: float,
-                  huber_k: float | None, iterations: int, basis: np.ndarray | None = None) -> np.ndarray:
+                  huber_k: float | None, iterations: int, within: SubspacePrior | None = None) -> np.ndarray:
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     T = T_cam_world.copy()
     for _ in range(iterations):
@@ -67,16 +79,20 @@ def _gauss_newton(K: np.ndarray, T_cam_world: np.ndarray, X: np.ndarray, uv: np.
             w = np.where(s <= huber_k, 1.0, huber_k / np.maximum(s, 1e-12))
         sw = np.sqrt(w)[:, None]
         A = (J * sw[:, :, None]).reshape(-1, 6)
-        if basis is not None:  # steps only within span(basis): δ = basis·β
-            A = A @ basis
+        if within is not None:  # steps only within span(basis): δ = basis·β
+            A = A @ within.basis
         H = A.T @ A
         b = A.T @ (e * sw).reshape(-1)
+        if within is not None:  # the prior's residual basisᵀ·log(T·T_prior⁻¹), in pixels' units (σ² per sigma²)
+            weight = (sigma / within.sigma) ** 2
+            H += weight * np.eye(len(H))
+            b += weight * (within.basis.T @ se3_log(T @ invert(within.T_cam_world)))
         try:
             delta = -np.linalg.solve(H + 1e-9 * np.eye(len(H)), b)
         except np.linalg.LinAlgError:
             break
-        if basis is not None:
-            delta = basis @ delta
+        if within is not None:
+            delta = within.basis @ delta
         T = se3_exp(delta) @ T
         if np.abs(delta).max() < 1e-7:
             break
@@ -85,9 +101,9 @@ def _gauss_newton(K: np.ndarray, T_cam_world: np.ndarray, X: np.ndarray, uv: np.
 
 def refine_pose(K: np.ndarray, T_world_cam: np.ndarray, X_world: np.ndarray, uv: np.ndarray, sigma: float = 1.0,
                 chi2_threshold: float = CHI2_2D, rounds: int = 4, iterations: int = 10,
-                basis: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Motion-only BA: the refined T_world_cam and the inlier mask (χ² below threshold, in front of the camera).
-    `basis` (6×k): move T_cam_world ← exp(δ)·T_cam_world only along these twists (ω, v), keeping the rest."""
+                within: SubspacePrior | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Motion-only BA: the refined T_world_cam and the inlier mask (χ² below threshold, in front of the camera);
+    `within`: only along a subspace of the twists, with a prior there."""
     T_cam_world = invert(T_world_cam)
     inliers = np.ones(len(uv), bool)
     huber_k = float(np.sqrt(chi2_threshold))
@@ -96,7 +112,7 @@ def refine_pose(K: np.ndarray, T_world_cam: np.ndarray, X_world: np.ndarray, uv:
             break
         last = r == rounds - 1
         T_cam_world = _gauss_newton(K, T_cam_world, X_world[inliers], uv[inliers], sigma,
-                                    None if last else huber_k, iterations, basis)
+                                    None if last else huber_k, iterations, within)
         chi2, z = reprojection_chi2(K, T_cam_world, X_world, uv, sigma)
         inliers = (chi2 < chi2_threshold) & (z > 0)
     return invert(T_cam_world), inliers

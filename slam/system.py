@@ -49,8 +49,9 @@ from slam.matcher import FrameMatcher, Matcher, NearestNeighbourMatcher
 from slam.optical_flow import Candidates, PointTracks, follow, spread_subset
 from slam.place_recognition import KeyframeDatabase
 from slam.point_to_plane import load_compiled
+from slam.pose_refinement import SubspacePrior
 from slam.results import LoopClosure, SlamStats, StageLatency, TrackingResult, TrackingState
-from slam.tracking import FrameEstimate, Tracker, image_fixed_keypoints
+from slam.tracking import DepthPose, FrameEstimate, Tracker, image_fixed_keypoints
 from slam.vocabulary import Vocabulary
 
 MODES = ("mono", "rgbd")
@@ -295,11 +296,11 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         earlier = self._earlier_features.before(t)
         fixed = None if earlier is None else image_fixed_keypoints(earlier, features, self.matcher, c.fixed_pattern_px)
         lat["image_fixed"] = (time.perf_counter() - t0) * 1e3
-        depth_predicted = self._depth_odometry(index, t, T_pred, lat)
+        depth_predicted = self._depth_odometry(index, t, T_pred, T_pred, lat)
         est_predicted = None
         if depth_predicted is not None:  # the depth fixed the pose, if the features agree: they only find their map
-            est_predicted = self._tracker.associate(features, *depth_predicted, self._ref_kf, fixed)  # points and
-            # decide what the depth leaves free
+            est_predicted = self._tracker.associate(features, depth_predicted, self._ref_kf, fixed)  # points and
+            # weigh in on what the depth leaves free
             lat.update(est_predicted.latency_ms)
             if est_predicted.n_inliers >= max(c.min_tracked, c.depth_feature_agreement * self._last_inliers):
                 return self._accept(index, t, features, kp_depth, est_predicted, lat, relocalised=False)
@@ -318,9 +319,10 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         # pose: on few dark matches it fitted the projector's fixed pattern (the reference keyframe's pose) or
         # noise, which with an older reference held RGB-D still (docs/tracker-speed.md "Fewer RGB-D keyframes")
         icp = est_predicted
-        depth = self._depth_odometry(index, t, est.T_world_cam, lat) if est.n_inliers >= c.min_tracked else None
+        depth = self._depth_odometry(index, t, est.T_world_cam, T_pred, lat) if est.n_inliers >= c.min_tracked \
+            else None
         if depth is not None:
-            est_depth = self._tracker.associate(features, *depth, self._ref_kf, fixed)
+            est_depth = self._tracker.associate(features, depth, self._ref_kf, fixed)
             lat.update({k: lat.get(k, 0.0) + v for k, v in est_depth.latency_ms.items()})
             if icp is None or (est_depth.n_inliers >= c.min_tracked
                                and icp.n_inliers < c.depth_feature_agreement * est_depth.n_inliers):
@@ -358,11 +360,11 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
             lat.update({k: lat.get(k, 0.0) + v for k, v in est.latency_ms.items()})
         return est
 
-    def _depth_odometry(self, index: int, t: float, T_guess: np.ndarray, lat: dict[str, float],
-                        ) -> tuple[np.ndarray, np.ndarray] | None:
-        """T_world_cam by ICP against the frame before, from T_guess, and the twists of T_cam_world ← exp(δ)·T_cam_world
-        the geometry leaves free (6×k; ICP kept the guess along them); None without depth on both frames, after a gap
-        in tracking, or when ICP found too little overlap."""
+    def _depth_odometry(self, index: int, t: float, T_guess: np.ndarray, T_pred: np.ndarray,
+                        lat: dict[str, float]) -> DepthPose | None:
+        """The pose by ICP against the frame before, from T_guess, with the motion model's prediction T_pred along
+        what the geometry leaves free; None without depth on both frames, after a gap in tracking, or when ICP found
+        too little overlap."""
         if self._pyramid is None or self._depth_pyramid is None or self._last_index != index - 1:
             return None
         t0 = time.perf_counter()
@@ -371,7 +373,9 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         if not result.ok:
             return None
         # T_cur_world = T_cur_ref·exp(−δ)·T_ref_world = exp(−Ad(T_cur_ref)·δ)·T_cur_world
-        return self._last_T @ result.T_ref_cur, adjoint(invert(result.T_ref_cur)) @ result.free
+        free = adjoint(invert(result.T_ref_cur)) @ result.free
+        sigma = 0.5 * self.config.free_motion_accel * (t - self._last_t) ** 2
+        return DepthPose(self._last_T @ result.T_ref_cur, SubspacePrior(free, invert(T_pred), sigma))
 
     def _accept(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None, est: FrameEstimate,
                 lat: dict[str, float], relocalised: bool) -> TrackingResult:

@@ -25,7 +25,7 @@ from slam.local_mapping import visible_mask
 from slam.map import Keyframe, Map
 from slam.matcher import DescriptorFrameMatcher, FrameMatcher, Matcher
 from slam.optical_flow import PointTracks
-from slam.pose_refinement import CHI2_2D, pnp_ransac, refine_pose, reprojection_chi2
+from slam.pose_refinement import CHI2_2D, SubspacePrior, pnp_ransac, refine_pose, reprojection_chi2
 
 
 @dataclass
@@ -61,6 +61,16 @@ def image_fixed_keypoints(previous: Features, current: Features, matcher: Matche
     fixed = np.zeros(len(current), bool)
     fixed[pairs[:, 0]] = True
     return fixed
+
+
+@dataclass(frozen=True)
+class DepthPose:
+    """A pose from depth odometry, with what it leaves to the features: the twists of T_cam_world ←
+    exp(δ)·T_cam_world along which ICP kept its guess (e.g. sliding along a wall), and the motion model's prediction
+    there with its standard deviation."""
+
+    T_world_cam: np.ndarray
+    free: SubspacePrior
 
 
 class Tracker:
@@ -201,23 +211,25 @@ class Tracker:
         lat = {"pnp": (t1 - t0) * 1e3, "search_local_map": (time.perf_counter() - t1) * 1e3}
         return FrameEstimate(T, kp, pt, len(kp) + len(consensus), lat, image_fixed=image_fixed, followed=followed)
 
-    def associate(self, features: Features, T_world_cam: np.ndarray, free: np.ndarray, ref: Keyframe,
+    def associate(self, features: Features, depth: DepthPose, ref: Keyframe,
                   image_fixed: np.ndarray | None = None) -> FrameEstimate:
-        """Map points matched to the keypoints at a pose known from elsewhere (depth odometry): one tight guided
-        search and a χ² gate. The pose stays what the depth says, except along `free` (6×k twists of T_cam_world
-        ← exp(δ)·T_cam_world the depth leaves free, e.g. sliding along a wall), which the matches decide by a
-        motion-only BA within that span: the depth kept the motion model's guess there, and a guess kept frame after
-        frame carries a wrong speed on forever. Image-fixed keypoints (image_fixed_keypoints) take no part, and the
-        estimate carries them so no map point is made of them."""
+        """Map points matched to the keypoints at a pose from depth odometry: one tight guided search and a χ² gate.
+        The pose stays what the depth says, except along what the depth leaves free: there a motion-only BA weighs
+        the matches against the motion model's prediction, each by its information. Neither alone will do: a guess
+        kept frame after frame carries a wrong speed on forever, and dark matches hardly see some free directions
+        (sliding along a far wall while turning to face it moves the image by a quarter pixel a centimetre).
+        Image-fixed keypoints (image_fixed_keypoints) take no part, and the estimate carries them so no map point is
+        made of them."""
         c, P = self.config, self.map.points
         t0 = time.perf_counter()
         pids = self.local_map(ref)
         t1 = time.perf_counter()
         among = None if image_fixed is None else np.flatnonzero(~image_fixed)
+        T_world_cam = depth.T_world_cam
         kp, pt, visible = self._search(features, T_world_cam, pids, c.refine_radius, among=among)
         uv = features.keypoints[kp].astype(np.float64)
-        if free.shape[1] and len(kp) >= c.min_tracked:
-            T_world_cam, _ = refine_pose(self.K, T_world_cam, P.position[pt], uv, c.pixel_sigma, basis=free)
+        if depth.free.basis.shape[1] and len(kp) >= c.min_tracked:
+            T_world_cam, _ = refine_pose(self.K, T_world_cam, P.position[pt], uv, c.pixel_sigma, within=depth.free)
         chi2, z = reprojection_chi2(self.K, invert(T_world_cam), P.position[pt], uv, c.pixel_sigma)
         inl = (chi2 < CHI2_2D) & (z > 0)
         P.n_visible[visible] += 1

@@ -217,12 +217,13 @@ def test_adjoint_moves_a_twist_between_frames():
     np.testing.assert_allclose(se3_exp(adjoint(T) @ xi), T @ se3_exp(xi) @ invert(T), atol=1e-12)
 
 
-def test_associate_lets_the_matches_decide_only_what_the_depth_leaves_free():
+def test_associate_weighs_the_matches_against_the_prediction_only_where_the_depth_leaves_free():
     """Depth odometry says where the camera is except sideways (a wall ahead); the pose it hands on is 3 cm off
-    sideways and 2 cm off forward. The matches move it back sideways, within the free span, and leave forward as the
-    depth said; with nothing free the pose stays as given."""
+    sideways and 2 cm off forward. With a loose prediction the matches move it back sideways, within the free span,
+    and leave forward as the depth said; a tight prediction holds it; with nothing free the pose stays as given."""
     from slam.config import SlamConfig
-    from slam.tracking import Tracker
+    from slam.pose_refinement import SubspacePrior
+    from slam.tracking import DepthPose, Tracker
 
     rng = np.random.default_rng(8)
     m, kf, desc, T_true, uv_true, _ = missed_turn(rng, 300)
@@ -232,13 +233,21 @@ def test_associate_lets_the_matches_decide_only_what_the_depth_leaves_free():
     T_given = T_true @ se3_exp(np.array([0.0, 0, 0, 0.03, 0, 0.02]))  # in the camera: 3 cm right, 2 cm forward
     sideways = np.array([[0.0, 0, 0, 1, 0, 0]]).T  # a twist of T_cam_world ← exp(δ)·T_cam_world: along camera x
     tracker = Tracker(m, K, SlamConfig(), NearestNeighbourMatcher())
-    est = tracker.associate(features, T_given, sideways, kf)
+    loose = SubspacePrior(sideways, invert(T_given), 1.0)  # a prediction at the given pose, trusted to 1 m
+    est = tracker.associate(features, DepthPose(T_given, loose), kf)
     off = (invert(T_true) @ est.T_world_cam)[:3, 3]
     assert abs(off[0]) < 0.002 and off[2] == pytest.approx(0.02, abs=1e-6)
     assert est.n_inliers > 0.8 * inside.sum()  # the rest lay beyond the search radius of the pose given
-    held = tracker.associate(features, T_given, np.zeros((6, 0)), kf)
+    held = tracker.associate(features, DepthPose(T_given, SubspacePrior(np.zeros((6, 0)), invert(T_given), 1.0)), kf)
     np.testing.assert_array_equal(held.T_world_cam, T_given)
     assert held.n_inliers < 0.5 * est.n_inliers  # 3 cm off, most matches fail the χ² gate
+    # a prediction trusted to 0.1 mm outweighs ~250 one-pixel matches, each of which sees 3 cm as ~4 px
+    tight = tracker.associate(features, DepthPose(T_given, SubspacePrior(sideways, invert(T_given), 1e-4)), kf)
+    assert (invert(T_given) @ tight.T_world_cam)[0, 3] == pytest.approx(0.0, abs=0.002)
+    # the same prediction halfway to the truth: the estimate stays near the prediction
+    halfway = invert(T_true @ se3_exp(np.array([0.0, 0, 0, 0.015, 0, 0.02])))
+    near = tracker.associate(features, DepthPose(T_given, SubspacePrior(sideways, halfway, 1e-4)), kf)
+    assert (invert(T_true) @ near.T_world_cam)[0, 3] == pytest.approx(0.015, abs=0.002)
 
 
 # ---- map bookkeeping --------------------------------------------------------------------------------------------
