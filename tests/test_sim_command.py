@@ -70,6 +70,8 @@ def test_alternating_emitter_is_seen_by_info(tmp_path, capsys):
     (["--decimate", "0"], "--decimate"),
     (["--height", "1.5"], "--height"),
     (["--laser-power", "500"], "laser power"),
+    (["--laps", "0"], "--laps"),
+    (["--seq", "fb", "--laps", "3"], "--laps"),
 ])
 def test_bad_flags_exit_2_with_one_line(tmp_path, capsys, flags, message):
     assert sim(tmp_path / "bad", *flags) == 2

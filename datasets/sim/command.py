@@ -23,6 +23,7 @@ from datasets.bag_writer import BagWriter
 from datasets.errors import InputError
 from datasets.frame import Frame
 from datasets.layouts import LIBREALSENSE, REALSENSE_ROS
+from datasets.sim.laps import laps_trajectory
 from datasets.sim.lighting import PRESETS, lighting_preset
 from datasets.sim.paper_sequences import PAPER_NAMES, paper_trajectory
 from datasets.sim.preview import contact_sheet
@@ -64,6 +65,10 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=None,
                    help=f"robot cruise speed (m/s) for fb/sq1/sq2, default {RobotMotion.speed:g}; paper sequences "
                         "drive at the paper's")
+    p.add_argument("--laps", type=int, default=None, metavar="N",
+                   help="with --seq sq1: drive N laps in one run, each its own (seeded by --seed) lane, up to 0.3 m "
+                        "inside sq1's, and cruise speed, --speed ±25 %%, from a seeded start point: a long drive in "
+                        "one room whose laps differ")
     p.add_argument("--height", type=float, default=0.45, help="camera height above the floor (m)")
     p.add_argument("--depth-noise", type=float, default=1.0, metavar="X",
                    help="scale of the depth's stereo matching error (its σz grows as z²; 1: the D455-like default)")
@@ -78,6 +83,8 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError(f"--height {args.height} m: the ground robot carries the camera 0.3–0.6 m high")
     if args.seq in PAPER_NAMES and args.speed is not None:
         raise InputError(f"--speed does not apply to --seq {args.seq}: it drives at the paper's recorded speeds")
+    if args.laps is not None and (args.laps < 1 or args.seq != "sq1"):
+        raise InputError(f"--laps {args.laps}: give N >= 1 laps, with --seq sq1 (got --seq {args.seq})")
     if not 0 <= args.depth_noise <= 10:
         raise InputError(f"--depth-noise {args.depth_noise}: expected a scale in [0, 10]")
     if args.speed is not None and not 0.1 <= args.speed <= 1.0:
@@ -98,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
     if args.seq in PAPER_NAMES:
         paper = paper_trajectory(args.seq, args.light, scene, args.height, t0=T0)
         traj = paper.trajectory
+    elif args.laps is not None:
+        traj = laps_trajectory(scene.drive_area.centre, scene.drive_area.half_side, args.laps, motion, seed=args.seed,
+                               t0=T0)
     else:
         traj = make_trajectory(args.seq, scene.drive_area.centre, scene.drive_area.half_side, scene.fb_target,
                                motion, seed=args.seed, t0=T0)
@@ -154,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
         with atomic_path(out / "preview.png") as tmp:
             cv2.imwrite(str(tmp), contact_sheet(preview_rows))
     meta = {
-        "scene": args.scene, "seq": args.seq, "light": args.light, "color_light": args.color_light or args.light, "seed": args.seed, "fps": fps,
+        "scene": args.scene, "seq": args.seq, "laps": args.laps, "light": args.light, "color_light": args.color_light or args.light, "seed": args.seed, "fps": fps,
         "frames": done, "layout": args.layout, "format": args.fmt, "bag": bag_path.name,
         "emitter": args.emitter, "laser_power": args.laser_power, "height": args.height,
         "depth_noise": args.depth_noise,

@@ -136,6 +136,12 @@ def make_trajectory(
         s = _trapezoid_distance(length, motion.speed, motion.accel, motion.fps)
         xy, yaw = _resample_by_arclength(dense_xy, dense_yaw, s)
 
+    return level_poses(xy, yaw, motion, seed, t0)
+
+
+def level_poses(xy: np.ndarray, yaw: np.ndarray, motion: RobotMotion, seed: int, t0: float) -> Trajectory:
+    """A level camera at `motion.camera_height` riding the planar path (xy, yaw) at `motion.fps`, with seeded
+    chassis vibration."""
     rng = np.random.default_rng(seed)
     n = len(xy)
     # vibration: white noise low-passed by a short moving average, so it looks like chassis shake, not pixel noise
