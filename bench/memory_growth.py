@@ -51,7 +51,7 @@ class MemoryRun:
         return float(np.interp(share * s[-1, 0], s[:, 0], s[:, 1]))
 
 
-def _rss_mib(pid: int) -> float | None:
+def rss_mib(pid: int) -> float | None:
     try:
         text = Path(f"/proc/{pid}/status").read_text()
     except OSError:
@@ -73,7 +73,7 @@ def measure(bag: Path, out: Path, mode: str, frames: int, frontend: str, interva
         pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
         if pid:
             break
-        rss = _rss_mib(proc.pid)
+        rss = rss_mib(proc.pid)
         if rss is not None:
             samples.append((time.monotonic() - start, rss))
         time.sleep(interval)
