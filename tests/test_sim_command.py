@@ -91,3 +91,17 @@ def test_paired_colour_capture_is_lit_while_ir_stays_dark(rendered, tmp_path):
         # lit colour has real image structure; dark colour is mostly noise around a low mean
         assert p.color.std() > 2 * d.color.std() or p.color.mean() > 2 * d.color.mean()
     assert json.loads((out / "meta.json").read_text())["color_light"] == "well-lit"
+
+
+def test_laps_render_the_laps_drive(tmp_path):
+    from datasets.sim.command import T0
+    from datasets.sim.laps import laps_trajectory
+    from datasets.sim.scenes import make_scene
+
+    assert sim(tmp_path / "laps", "--laps", "3", "--seed", "2") == 0
+    meta = json.loads((tmp_path / "laps" / "meta.json").read_text())
+    gt = read_tum(tmp_path / "laps" / "groundtruth.tum")
+    area = make_scene("test-office").drive_area
+    want = laps_trajectory(area.centre, area.half_side, 3, seed=2, t0=T0)
+    assert meta["laps"] == 3 and len(gt) == 2
+    assert np.allclose(gt.poses, want.poses[::15][:2], atol=1e-6)
