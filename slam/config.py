@@ -62,6 +62,8 @@ class SlamConfig:
     keyframe_culling: bool = True
     cull_redundant_share: float = 0.9
     cull_min_observers: int = 3
+    # every this many keyframes the C heap's free pages go back to the system (slam/heap.py); 0: never
+    heap_trim_keyframes: int = 25
 
     # monocular initialisation
     init_min_features: int = 100

@@ -14,6 +14,7 @@ from frontend.features import Features
 from slam.config import SlamConfig
 from slam.frame_timing import reached
 from slam.geometry import backproject, invert, transform
+from slam.heap import release_free_heap
 from slam.keyframe_culling import cull_keyframes
 from slam.local_mapping import triangulate_checked
 from slam.map import Keyframe
@@ -185,9 +186,13 @@ class Keyframing:
         self._last_T = kf.T_world_cam.copy()
         if self.map.needs_compaction():  # no point id is held outside the map here: the tracks are re-read below
             self.map.compact()
+        t2 = time.perf_counter()
+        if self.config.heap_trim_keyframes and kf.id % self.config.heap_trim_keyframes == 0:
+            release_free_heap()  # what the map's reallocations freed would stay resident (slam/heap.py)
+            lat["mapping_heap_trim"] = (time.perf_counter() - t2) * 1e3
         self._tracks = self._keyframe_tracks(kf)
         lat["mapping"] = inserted_ms + (t1 - t0) * 1e3
-        lat["loop"] = (time.perf_counter() - t1) * 1e3
+        lat["loop"] = (t2 - t1) * 1e3
         return lat
 
     def _record(self, record: FrameRecord) -> None:
