@@ -4,7 +4,7 @@ The D455's depth comes from matching its two IR images on the projector's dots, 
 the denoised IR gives few repeatable corners. Projective data association over a coarse-to-fine pyramid
 (KinectFusion, Newcombe et al. 2011) and the linearised point-to-plane error (Low 2004), Huber-weighted at a robust
 scale of the residuals. Along a direction the geometry leaves unconstrained (sliding along a wall) the guess is kept and
-returned as free, for the features to decide; a guess the motion model got wrong by a turn step is first re-turned by
+returned as free, for the features to weigh in; a guess the motion model got wrong by a turn step is first re-turned by
 a coarse yaw search.
 """
 from __future__ import annotations

@@ -83,7 +83,7 @@ def _gauss_newton(K: np.ndarray, T_cam_world: np.ndarray, X: np.ndarray, uv: np.
             A = A @ within.basis
         H = A.T @ A
         b = A.T @ (e * sw).reshape(-1)
-        if within is not None:  # the prior's residual basisᵀ·log(T·T_prior⁻¹), in pixels' units (σ² per sigma²)
+        if within is not None:  # the prior's residual basisᵀ·log(T·T_prior⁻¹), weighted (pixel σ / prior σ)²
             weight = (sigma / within.sigma) ** 2
             H += weight * np.eye(len(H))
             b += weight * (within.basis.T @ se3_log(T @ invert(within.T_cam_world)))
