@@ -22,7 +22,8 @@ class DepthOdometryOptions:
     finest_width: int = 160  # px: the depth image is halved until it is this wide (160×120 from 640×480)
     levels: int = 3
     iterations: tuple[int, ...] = (4, 4, 3)  # per level, coarse to fine
-    max_distance_m: tuple[float, ...] = (0.2, 0.1, 0.05)  # a correspondence farther apart is not one
+    max_distance_m: tuple[float, ...] = (0.2, 0.1, 0.1)  # a correspondence farther apart is not one: at the finest
+    # level 5 cm refused a fifth of the frames under doubled depth noise (docs/robustness.md, the sweep)
     source_stride: int = 2  # every n-th pixel of the current frame (in both directions) at the finest level
     turn_search_dps: float = 60.0  # yaw guesses within this rate × the frame interval of the motion model's (the
     # fastest turns of the paper's recordings), scored at the coarsest level: ±12° at 5 fps, ±2° at 30 Hz. A search
