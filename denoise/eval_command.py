@@ -27,6 +27,7 @@ from datasets.atomic import atomic_write_bytes, atomic_write_text
 from datasets.errors import InputError
 from datasets.pairs import warp_color_to_ir1
 from denoise.base import Denoiser, TorchDenoiser
+from denoise.eval_history import DEFAULT_DECIMATE, DEFAULT_HISTORY, HistoryClock, fed_call, fed_output
 from denoise.eval_report import FLAT, LATENCY_SIZE, contact_sheet, render_markdown, sheet_tile
 from denoise.eval_set import (LIGHTS, EvalFrame, add_scene_options, check_common_options, rendered_source,
                               sim_folder_source)
@@ -39,8 +40,8 @@ from denoise.weights import MODELS, default_weights_path
 from slam.cli import name_file_pairs, option_words
 from viz.report_format import json_safe
 
-METHODS = ("raw", "clahe", "retinex", "ir-classical", "unet", "clear-ir", "clear-ir-fusion", "clear-ir-fast",
-           "zero-dce", "llformer", "cidnet")
+METHODS = ("raw", "clahe", "retinex", "ir-classical", "ir-fusion", "unet", "clear-ir", "clear-ir-fusion",
+           "clear-ir-fast", "zero-dce", "llformer", "cidnet")
 QUICK_FRAMES, QUICK_ROUNDS = 1, 3
 REPO = Path(__file__).resolve().parents[1]
 
@@ -68,6 +69,15 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help=f"{QUICK_FRAMES} pose per scene × lighting and {QUICK_ROUNDS} latency rounds (about a minute)")
     p.add_argument("--scale", type=float, default=1.0,
                    help="render at this fraction of 640×480 (tests; latency is always timed at 640×480)")
+    p.add_argument("--history", type=int, default=DEFAULT_HISTORY, metavar="N",
+                   help="feed the methods that fuse frames with depth (ir-fusion, clear-ir-fusion) the N frames "
+                        "before each scored one, with their stereo depth, as `slam run` does; one-frame methods "
+                        f"score the frame alone either way; 0: every method sees still frames (default {DEFAULT_HISTORY}"
+                        ": ir-fusion's own history)")
+    p.add_argument("--history-decimate", type=int, default=DEFAULT_DECIMATE, metavar="K",
+                   help="rendered history: every K-th frame of the 30 fps path before the pose (default "
+                        f"{DEFAULT_DECIMATE}: {30 / DEFAULT_DECIMATE:g} fps, the quick bench's rate); --sim folders "
+                        "use their own frames")
 
 
 # ---------------------------------------------------------------------------------------------- the methods
@@ -108,9 +118,12 @@ def backend_of(method: Denoiser) -> str:
         type(method.model), "torch (eager)")
 
 
-def output_in_ir1(method: Denoiser, frame: EvalFrame, rig) -> np.ndarray | None:
-    """The method's output in IR1's pixels (colour-stream outputs warped through depth); None without colour. Each
-    frame is scored on its own (a multi-frame method sees it with no earlier one)."""
+def output_in_ir1(method: Denoiser, frame: EvalFrame, rig, clock: HistoryClock | None = None) -> np.ndarray | None:
+    """The method's output in IR1's pixels (colour-stream outputs warped through depth); None without colour. A
+    depth-using method is fed the frame's views (the frames before it, then itself, with depth) where it has them;
+    every other method, and every method without views, sees the frame on its own."""
+    if method.uses_depth and frame.views:
+        return fed_output(method, frame.views, rig, clock)
     method.reset()
     if method.input_stream != "color":
         return method(frame.ir)
@@ -173,6 +186,10 @@ def _check(args: argparse.Namespace) -> None:
     check_common_options(args)
     if args.rounds < 1:
         raise InputError(f"--rounds must be >= 1, got {args.rounds}")
+    if args.history < 0:
+        raise InputError(f"--history must be >= 0, got {args.history}")
+    if args.history_decimate < 1:
+        raise InputError(f"--history-decimate must be >= 1, got {args.history_decimate}")
     for folder in args.sim or []:
         if not folder.is_dir():
             raise InputError(f"--sim {folder}: no such folder")
@@ -187,20 +204,23 @@ def run(args: argparse.Namespace) -> int:
     methods, skipped, used = build_methods(args.methods, parse_weights(args.weights), args.backend)
     for name, why in skipped.items():
         print(f"skipped {name}: {why}", file=sys.stderr)
-    source = (sim_folder_source(args.sim, args.frames) if args.sim else
-              rendered_source(args.scenes, args.lights, args.frames, args.seed, args.scale))
+    history = args.history if any(m.uses_depth for m in methods.values()) else 0  # nobody else reads it
+    source = (sim_folder_source(args.sim, args.frames, history) if args.sim else
+              rendered_source(args.scenes, args.lights, args.frames, args.seed, args.scale, history,
+                              args.history_decimate))
     names = [*methods, FLAT]
     cells: dict[str, dict[str, Cell]] = {n: {} for n in names}
     per_scene: dict[str, dict[str, Cell]] = {n: {} for n in names}
     detector = make_marker_detector()
     sheet_rows, first_frame = {}, None
-    for frame in tqdm(source.frames, total=source.count, desc="eval-denoise", unit="frame", disable=None,
-                      file=sys.stderr):
+    bar = tqdm(total=source.count * (1 + history), desc="eval-denoise", unit="frame", disable=None, file=sys.stderr)
+    for frame in source.frames:
+        bar.update(max(len(frame.views), 1))  # a scored frame and the history rendered for it
         if first_frame is None:
             first_frame = frame
         mask = (warp_color_to_ir1(frame.color, frame.depth_mm, source.rig)[1] if frame.color is not None
                 else np.ones(frame.clean.shape, bool))
-        outputs = {name: output_in_ir1(m, frame, source.rig) for name, m in methods.items()}
+        outputs = {name: output_in_ir1(m, frame, source.rig, source.clock) for name, m in methods.items()}
         outputs[FLAT] = np.full(frame.clean.shape, float(frame.clean[mask].mean()))
         for name, out in outputs.items():
             if out is None:
@@ -217,11 +237,15 @@ def run(args: argparse.Namespace) -> int:
                                        sheet_tile(frame.clean, "clean target")]
             sheet_rows[frame.light] += [sheet_tile(out, n) for n, out in outputs.items()
                                         if out is not None and n != FLAT]
+    bar.close()
     if first_frame is None:
         raise InputError("no emitter-on frames with depth to score in the --sim folders")
     lights = [light for light in LIGHTS if any(light in cells[n] for n in names)]
+    if history:
+        print(f"history: {source.clock.render_s:.1f} s producing the frames before the scored ones; feeding them: "
+              + ", ".join(f"{n} {s:.1f} s" for n, s in source.clock.feed_s.items()), file=sys.stderr)
 
-    latency = measure_latency_at_640(methods, first_frame, args.rounds)
+    latency = measure_latency_at_640(methods, first_frame, args.rounds, source.rig)
     real, real_sheet = evaluate_real(args.realir, methods)
 
     result = {
@@ -233,6 +257,8 @@ def run(args: argparse.Namespace) -> int:
         "skipped": skipped,
         "sim": {"source": source.label, "scenes": source.scenes, "lights": lights,
                 "frames_per_condition": args.frames,
+                "history": {"frames": history, "every": None if args.sim else args.history_decimate,
+                            "produce_s": source.clock.render_s, "feed_s": source.clock.feed_s},
                 "fit": "least-squares gain + offset per image over the scored pixels, clipped to 0-255",
                 "results": {n: {light: c.summary() for light, c in v.items()} for n, v in cells.items()},
                 "per_scene": {n: {k: c.summary() for k, c in v.items()} for n, v in per_scene.items()}},
@@ -256,15 +282,17 @@ def command_line(args: argparse.Namespace) -> str:
     return shlex.join(["slam", "eval-denoise", *option_words(args)])
 
 
-def measure_latency_at_640(methods: dict[str, Denoiser], frame: EvalFrame, rounds: int) -> dict[str, Latency]:
-    """Latency of every method on one 640×480 frame (the first scored frame, resized if it is another size)."""
+def measure_latency_at_640(methods: dict[str, Denoiser], frame: EvalFrame, rounds: int, rig) -> dict[str, Latency]:
+    """Latency of every method on one 640×480 frame (the first scored frame, resized if it is another size); with a
+    history, a depth-using method is fed it with its depth as a recording's next frame, its fusion included."""
     def at_640(image: np.ndarray) -> np.ndarray:
         same = image.shape[1::-1] == LATENCY_SIZE
         return image if same else cv2.resize(image, LATENCY_SIZE, interpolation=cv2.INTER_LINEAR)
 
     ir = at_640(frame.ir)
     color = at_640(frame.color) if frame.color is not None else np.repeat(ir[..., None], 3, axis=2)
-    calls = {name: (lambda m=m, x=(color if m.input_stream == "color" else ir): m(x)) for name, m in methods.items()}
+    calls = {name: (fed_call(m, frame.views[-1], rig, LATENCY_SIZE) if m.uses_depth and frame.views else
+                    (lambda m=m, x=(color if m.input_stream == "color" else ir): m(x))) for name, m in methods.items()}
     return measure_latency(calls, rounds)
 
 

@@ -51,6 +51,11 @@ def render_markdown(result: dict) -> str:
               f"`{FLAT}` is a reference, not a method: the target's mean everywhere, which is what the least-squares "
               "fit turns any output unrelated to the target into; scores at or below it mean nothing was recovered.",
               ""]
+    history = sim.get("history") or {}
+    if history.get("frames"):
+        lines += [f"History: {fmt(history['produce_s'], 1)} s producing the frames before the scored ones; feeding "
+                  "them to the depth-using methods: " + ", ".join(f"{n} {fmt(v, 1)} s"
+                                                                 for n, v in history["feed_s"].items()) + ".", ""]
     header = ["method", *lights]
 
     def rows(fn) -> list[list[str]]:
@@ -67,6 +72,9 @@ def render_markdown(result: dict) -> str:
               f"{DOT_RESIDUAL_THRESHOLD:g} grey levels; in brackets the same share over the other pixels (noise "
               "and artefacts that look like dots). 0 = no dot survives.", ""]
     lines += table(header, rows(lambda c: f"{fmt(c['dot_residual'])} ({fmt(c['dot_residual_off'])})"))
+    lines += ["", "### Contrast kept", "", "The output's standard deviation over the clean target's on the scored "
+              "pixels, mean over the frames: 0 = flat, 1 = the target's contrast.", ""]
+    lines += table(header, rows(lambda c: fmt(c.get("contrast", float("nan")))))
     lines += ["", "### ArUco (DICT_4X4_50): correct / missed / false positives, of the markers in view", "",
               f"Correct: the id of a marker in view, every corner within {MARKER_CORNER_TOLERANCE_PX:g} px. Rendered "
               "sets ignore detections of markers inside the image that the simulator does not count as in view "

@@ -7,7 +7,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 import zlib
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -15,6 +17,7 @@ from typing import Iterator
 import numpy as np
 
 from datasets.errors import InputError
+from denoise.eval_history import HistoryClock, View, history_indices
 from denoise.evaluation import Marker
 
 LIGHTS = ("well-lit", "ll", "ell")
@@ -25,7 +28,9 @@ TRAJECTORIES = ("fb", "sq1")  # FB ends facing markers on its target; SQ1 sees t
 class EvalFrame:
     """One scored capture: IR1 (emitter on), colour, IR1-aligned depth (mm, to warp colour outputs into IR1), and
     the simulator's truth in IR1 pixels (clean target, dot mask, markers in view, and markers_ignored: the others
-    inside the image, whose detection counts neither way); pose: T_world_ir1 where rendered (None from a bag)."""
+    inside the image, whose detection counts neither way); pose: T_world_ir1 where rendered (None from a bag);
+    views: with a history, the frames that led to it and then itself, as a depth-using method is fed them
+    (denoise.eval_history; empty: every method sees the frame alone, with no depth)."""
 
     scene: str
     light: str
@@ -38,17 +43,20 @@ class EvalFrame:
     markers: list[Marker]
     markers_ignored: list[Marker] = field(default_factory=list)
     pose: np.ndarray | None = None
+    views: list[View] = field(default_factory=list)
 
 
 @dataclass
 class EvalSource:
-    """Where the frames come from: a rig and a lazily produced list of frames of known length."""
+    """Where the frames come from: a rig and a lazily produced list of frames of known length; clock: the time its
+    history frames took to produce."""
 
     label: str
     rig: object
     count: int
     frames: Iterator[EvalFrame]
     scenes: list[str] = field(default_factory=list)
+    clock: HistoryClock = field(default_factory=HistoryClock)
 
 
 def add_scene_options(p: argparse.ArgumentParser) -> None:
@@ -83,14 +91,17 @@ def scene_paths(scene, seed: int) -> tuple[np.random.Generator, list]:
                  for s in TRAJECTORIES]
 
 
-def _poses(scene, seed: int, n: int) -> list[tuple[int, np.ndarray]]:
-    """n (frame seed, T_world_ir1) along the scene's FB and SQ1 paths."""
+def _frame_seed(k: int, i: int) -> int:
+    return 1000 * k + i
+
+
+def _poses(scene, seed: int, n: int) -> list[tuple[int, int, object]]:
+    """n (pose number k, index i on its path, the path: a Trajectory) along the scene's FB and SQ1 paths."""
     rng, paths = scene_paths(scene, seed)
     out = []
     for k in range(n):
         traj = paths[k % len(paths)]
-        i = int(rng.integers(len(traj)))
-        out.append((1000 * k + i, traj.poses[i]))
+        out.append((k, int(rng.integers(len(traj))), traj))
     return out
 
 
@@ -108,10 +119,14 @@ def markers_in_image(scene, camera, T_world_cam: np.ndarray) -> list[Marker]:
     return found
 
 
-def rendered_source(scenes: list[str], lights: list[str], frames: int, seed: int, scale: float) -> EvalSource:
+def rendered_source(scenes: list[str], lights: list[str], frames: int, seed: int, scale: float, history: int = 0,
+                    every: int = 1) -> EvalSource:
+    """With `history`, each frame also carries the up to `history` frames before it on its path, `every` path
+    frames (30 fps) apart, each rendered with its own stereo depth, and its own stereo depth."""
     from datasets.sim import Renderer, d455_rig, lighting_preset, make_scene
 
     sim_rig = d455_rig(scale) if scale != 1.0 else d455_rig()
+    clock = HistoryClock()
 
     def produce() -> Iterator[EvalFrame]:
         for name in scenes:
@@ -119,15 +134,28 @@ def rendered_source(scenes: list[str], lights: list[str], frames: int, seed: int
             poses = _poses(scene, seed, frames)
             for light in lights:
                 renderer = Renderer(scene, sim_rig, lighting_preset(light), device_seed=seed)
-                for frame_seed, pose in poses:
-                    sim = renderer.render(pose, frame_seed)
+                for k, i, path in poses:
+                    sim = renderer.render(path.poses[i], _frame_seed(k, i))
                     depth = np.clip(np.rint(sim.depth_true / sim_rig.depth_scale), 0, 65535).astype(np.uint16)
-                    yield EvalFrame(name, light, frame_seed, sim.ir, sim.color, depth, sim.clean, sim.dot_mask,
-                                    list(sim.markers), markers_in_image(scene, sim_rig.ir1, pose), pose)
+                    views = []
+                    if history:
+                        t0 = time.perf_counter()
+                        for j in history_indices(i, history, every):
+                            before = renderer.render(path.poses[j], _frame_seed(k, j))
+                            views.append(View(before.ir, before.depth, float(path.t[j])))
+                        views.append(View(sim.ir, sim.depth, float(path.t[i])))
+                        clock.render_s += time.perf_counter() - t0
+                    yield EvalFrame(name, light, _frame_seed(k, i), sim.ir, sim.color, depth, sim.clean,
+                                    sim.dot_mask, list(sim.markers), markers_in_image(scene, sim_rig.ir1,
+                                                                                      path.poses[i]),
+                                    path.poses[i], views)
 
     label = (f"rendered: {len(scenes)} scene(s) × {len(lights)} lighting(s) × {frames} pose(s), "
              f"{sim_rig.ir1.width}×{sim_rig.ir1.height}, seed {seed}, true depth for the colour warp")
-    return EvalSource(label, sim_rig.rig(), len(scenes) * len(lights) * frames, produce(), list(scenes))
+    if history:
+        label += (f"; depth-using methods fed the {history} frame(s) before each pose on its path at "
+                  f"{30.0 / every:g} fps, with stereo depth")
+    return EvalSource(label, sim_rig.rig(), len(scenes) * len(lights) * frames, produce(), list(scenes), clock)
 
 
 def _sim_folder(folder: Path) -> tuple[dict, Path]:
@@ -153,7 +181,9 @@ def _lit_frames(meta: dict, truth, frames: int) -> list[int]:
     return sorted({lit[k] for k in np.linspace(0, len(lit) - 1, min(frames, len(lit))).round().astype(int)})
 
 
-def sim_folder_source(folders: list[Path], frames: int) -> EvalSource:
+def sim_folder_source(folders: list[Path], frames: int, history: int = 0) -> EvalSource:
+    """With `history`, each frame also carries the up to `history` frames with depth before it in its recording
+    (all of them, emitter on or off, as `slam run` reads them; a frame without depth restarts the history)."""
     from datasets.bag_reader import open_recording
     from datasets.sim.scenes import TEST_SCENES
     from datasets.sim.truth import TruthReader
@@ -166,19 +196,28 @@ def sim_folder_source(folders: list[Path], frames: int) -> EvalSource:
                   f"trained on it", file=sys.stderr)
     with open_recording(metas[0][1]) as rec:
         rig = rec.rig
+    clock = HistoryClock()
 
     def produce() -> Iterator[EvalFrame]:
         for folder, (meta, bag), indices in zip(folders, metas, wanted):
             truth = TruthReader(folder / "truth")
+            before: deque[View] = deque(maxlen=history)
             with open_recording(bag) as rec:
                 for frame in rec.frames(ir2=False):
-                    if frame.index not in indices or frame.depth is None:
+                    if frame.depth is None:
+                        before.clear()
                         continue
-                    t = truth[frame.index]
-                    yield EvalFrame(meta["scene"], meta["light"], frame.index, np.asarray(frame.ir), frame.color,
-                                    np.asarray(frame.depth), t.clean, t.dot_mask,
-                                    [(m.id, m.corners) for m in t.markers])
+                    view = View(np.asarray(frame.ir), np.asarray(frame.depth), float(frame.t))
+                    if frame.index in indices:
+                        t = truth[frame.index]
+                        yield EvalFrame(meta["scene"], meta["light"], frame.index, view.ir, frame.color,
+                                        view.depth, t.clean, t.dot_mask, [(m.id, m.corners) for m in t.markers],
+                                        views=[*before, view] if history else [])
+                    if history:
+                        before.append(view)
 
     label = (f"`slam sim` folders: {', '.join(str(f) for f in folders)}; up to {frames} emitter-on frame(s) each, "
              "stereo depth for the colour warp")
-    return EvalSource(label, rig, sum(map(len, wanted)), produce(), sorted({m["scene"] for m, _ in metas}))
+    if history:
+        label += f"; depth-using methods fed the {history} frame(s) with depth before each in its recording"
+    return EvalSource(label, rig, sum(map(len, wanted)), produce(), sorted({m["scene"] for m, _ in metas}), clock)
