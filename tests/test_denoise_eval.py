@@ -186,7 +186,7 @@ def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch,
     monkeypatch.setattr(eval_command, "default_weights_path", lambda name: tmp_path / "none" / f"{name}.pt")
     out = tmp_path / "eval"
     rc = cli.main(["eval-denoise", "--out", str(out), "--quick", "--scale", "0.25", "--scenes", "test-office",
-                   "--lights", "well-lit", "ell", "--methods", "raw", "ir-classical", "clahe", "unet", "clear-ir",
+                   "--lights", "well-lit", "ell", "--methods", "raw", "ir-classical", "ir-fusion", "clahe", "unet", "clear-ir",
                    "--weights", f"unet={tmp_path / 'unet.pt'}", "--threads", "1", "--rounds", "1",
                    "--realir", str(realir_folder)])
     assert rc == 0
@@ -195,17 +195,20 @@ def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch,
     assert set(result["skipped"]) == {"clear-ir"}
     assert result["methods"]["unet"]["weights"] == str(tmp_path / "unet.pt")
     sim = result["sim"]["results"]
-    assert set(sim) == {"raw", "ir-classical", "clahe", "unet", FLAT}
+    assert set(sim) == {"raw", "ir-classical", "ir-fusion", "clahe", "unet", FLAT}
+    history = result["sim"]["history"]  # ir-fusion fuses frames: fed the default history
+    assert history["frames"] == 8 and history["produce_s"] > 0 and history["feed_s"]["ir-fusion"] > 0
+    assert sim[FLAT]["ell"]["contrast"] == 0 and sim["raw"]["ell"]["contrast"] > 0.5
     assert all(set(v) == {"well-lit", "ell"} and v["ell"]["frames"] == 1 for v in sim.values())
     # the dotted input keeps its dots, the dot remover does not
     assert sim["raw"]["ell"]["dot_residual"] > 0.2 > sim["ir-classical"]["ell"]["dot_residual"]
     assert sim["ir-classical"]["well-lit"]["psnr_fitted"] > sim[FLAT]["well-lit"]["psnr_fitted"]
-    assert set(result["latency"]) == {"raw", "ir-classical", "clahe", "unet"}
+    assert set(result["latency"]) == {"raw", "ir-classical", "ir-fusion", "clahe", "unet"}
     assert result["latency"]["unet"]["median_ms"] > result["latency"]["raw"]["median_ms"]
     real = result["realir"]["frames"]
     assert len(real) == 3 and all(f["methods"]["raw"]["dot_residual"] == 1.0 for f in real.values())
     report = (out / "report.md").read_text()
-    assert "clear-ir: no weights file" in report and "| ir-classical |" in report
+    assert "clear-ir: no weights file" in report and "| ir-classical |" in report and "History: " in report
     for sheet in ("sim_sheet.png", "realir_sheet.png"):
         assert cv2.imread(str(out / sheet)) is not None
 
@@ -216,6 +219,8 @@ def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch,
     (["--methods", "raw", "--weights", "unet=x.pt"], "--weights given for unet"),
     (["--frames", "0"], "--frames must be >= 1"),
     (["--sim", "/nonexistent/run"], "--sim /nonexistent/run: no such folder"),
+    (["--history", "-1"], "--history must be >= 0"),
+    (["--history-decimate", "0"], "--history-decimate must be >= 1"),
 ])
 def test_eval_denoise_bad_flags_exit_2_with_one_line(tmp_path, monkeypatch, capsys, argv, message):
     from slam import cli
