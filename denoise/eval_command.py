@@ -225,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
         for name, out in outputs.items():
             if out is None:
                 continue
-            scores = score_image(out, frame.clean, frame.dot_mask, mask)
+            scores = score_image(out, frame.clean, frame.dot_mask, mask, frame.clean_nir)
             counts = count_markers(detect_markers(np.clip(out, 0, 255).astype(np.uint8), detector), frame.markers,
                                    frame.markers_ignored)
             for target in (cells[name].setdefault(frame.light, Cell()),

@@ -3,6 +3,8 @@ sheets of the outputs side by side.
 """
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -72,6 +74,11 @@ def render_markdown(result: dict) -> str:
               f"{DOT_RESIDUAL_THRESHOLD:g} grey levels; in brackets the same share over the other pixels (noise "
               "and artefacts that look like dots). 0 = no dot survives.", ""]
     lines += table(header, rows(lambda c: f"{fmt(c['dot_residual'])} ({fmt(c['dot_residual_off'])})"))
+    if any(math.isfinite(c.get("ssim_fitted_nir", math.nan)) for v in cell.values() for c in v.values()):
+        lines += ["", "### SSIM against the NIR target after the same fit", "",
+                  "The scene as IR1 would see it under even NIR light (the target `--sim-target nir` trains toward); "
+                  f"`{FLAT}` fitted onto it is its floor.", ""]
+        lines += table(header, rows(lambda c: fmt(c.get("ssim_fitted_nir", float("nan")), 3)))
     lines += ["", "### Contrast kept", "", "The output's standard deviation over the clean target's on the scored "
               "pixels, mean over the frames: 0 = flat, 1 = the target's contrast.", ""]
     lines += table(header, rows(lambda c: fmt(c.get("contrast", float("nan")))))

@@ -30,7 +30,8 @@ class EvalFrame:
     the simulator's truth in IR1 pixels (clean target, dot mask, markers in view, and markers_ignored: the others
     inside the image, whose detection counts neither way); pose: T_world_ir1 where rendered (None from a bag);
     views: with a history, the frames that led to it and then itself, as a depth-using method is fed them
-    (denoise.eval_history; empty: every method sees the frame alone, with no depth)."""
+    (denoise.eval_history; empty: every method sees the frame alone, with no depth); clean_nir: the NIR target
+    (scoring only; None where a folder has none)."""
 
     scene: str
     light: str
@@ -44,6 +45,7 @@ class EvalFrame:
     markers_ignored: list[Marker] = field(default_factory=list)
     pose: np.ndarray | None = None
     views: list[View] = field(default_factory=list)
+    clean_nir: np.ndarray | None = None
 
 
 @dataclass
@@ -148,7 +150,7 @@ def rendered_source(scenes: list[str], lights: list[str], frames: int, seed: int
                     yield EvalFrame(name, light, _frame_seed(k, i), sim.ir, sim.color, depth, sim.clean,
                                     sim.dot_mask, list(sim.markers), markers_in_image(scene, sim_rig.ir1,
                                                                                       path.poses[i]),
-                                    path.poses[i], views)
+                                    path.poses[i], views, sim.clean_nir)
 
     label = (f"rendered: {len(scenes)} scene(s) × {len(lights)} lighting(s) × {frames} pose(s), "
              f"{sim_rig.ir1.width}×{sim_rig.ir1.height}, seed {seed}, true depth for the colour warp")
@@ -212,7 +214,7 @@ def sim_folder_source(folders: list[Path], frames: int, history: int = 0) -> Eva
                         t = truth[frame.index]
                         yield EvalFrame(meta["scene"], meta["light"], frame.index, view.ir, frame.color,
                                         view.depth, t.clean, t.dot_mask, [(m.id, m.corners) for m in t.markers],
-                                        views=[*before, view] if history else [])
+                                        views=[*before, view] if history else [], clean_nir=t.clean_nir)
                     if history:
                         before.append(view)
 

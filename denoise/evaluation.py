@@ -109,8 +109,9 @@ def dot_residual(output: np.ndarray, reference: np.ndarray, dot_mask: np.ndarray
 @dataclass
 class ImageScores:
     """One output against its clean target: raw and gain/offset-fitted PSNR (dB) and SSIM, the dot residual (on the
-    dot pixels, and the same test off them), and the contrast kept: the output's standard deviation over the
-    target's (a flat answer scores 0; issue 23's bar in the dark is 0.6)."""
+    dot pixels, and the same test off them), the contrast kept: the output's standard deviation over the target's
+    (a flat answer scores 0; issue 23's bar in the dark is 0.6), and the fitted SSIM against the NIR target where
+    there is one (the scene under even NIR light, the target clear-ir-fusion trains toward; NaN without one)."""
 
     psnr: float
     ssim: float
@@ -119,17 +120,20 @@ class ImageScores:
     dot_residual: float
     dot_residual_off: float
     contrast: float
+    ssim_fitted_nir: float = float("nan")
 
 
 def score_image(output: np.ndarray, clean: np.ndarray, dot_mask: np.ndarray,
-                mask: np.ndarray | None = None) -> ImageScores:
+                mask: np.ndarray | None = None, clean_nir: np.ndarray | None = None) -> ImageScores:
     fitted = fit_gain_offset(output, clean, mask)
     residual = dot_residual(output, clean, dot_mask, mask)
     m = _pixels(mask, clean.shape)
     spread = float(clean.astype(np.float64)[m].std()) if m.any() else 0.0
     contrast = float(output.astype(np.float64)[m].std()) / spread if spread > 0 else float("nan")
     return ImageScores(psnr(output, clean, mask), ssim(output, clean, mask), psnr(fitted, clean, mask),
-                       ssim(fitted, clean, mask), residual.on_dots, residual.off_dots, contrast)
+                       ssim(fitted, clean, mask), residual.on_dots, residual.off_dots, contrast,
+                       float("nan") if clean_nir is None else ssim(fit_gain_offset(output, clean_nir, mask),
+                                                                   clean_nir, mask))
 
 
 # ------------------------------------------------------------------------------------------------------- ArUco

@@ -199,6 +199,7 @@ def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch,
     history = result["sim"]["history"]  # ir-fusion fuses frames: fed the default history
     assert history["frames"] == 8 and history["produce_s"] > 0 and history["feed_s"]["ir-fusion"] > 0
     assert sim[FLAT]["ell"]["contrast"] == 0 and sim["raw"]["ell"]["contrast"] > 0.5
+    assert 0 < sim[FLAT]["ell"]["ssim_fitted_nir"] < 1  # the rendered set scores against the NIR target too
     assert all(set(v) == {"well-lit", "ell"} and v["ell"]["frames"] == 1 for v in sim.values())
     # the dotted input keeps its dots, the dot remover does not
     assert sim["raw"]["ell"]["dot_residual"] > 0.2 > sim["ir-classical"]["ell"]["dot_residual"]
@@ -209,6 +210,7 @@ def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch,
     assert len(real) == 3 and all(f["methods"]["raw"]["dot_residual"] == 1.0 for f in real.values())
     report = (out / "report.md").read_text()
     assert "clear-ir: no weights file" in report and "| ir-classical |" in report and "History: " in report
+    assert "SSIM against the NIR target" in report
     for sheet in ("sim_sheet.png", "realir_sheet.png"):
         assert cv2.imread(str(out / sheet)) is not None
 
