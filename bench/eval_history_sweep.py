@@ -1,6 +1,7 @@
 """How `slam eval-denoise`'s scores of the depth-using methods depend on --history: fitted SSIM and contrast kept
-(denoise.evaluation, over every pixel) for each history length, on the same rendered poses (the history rendered once, at the longest
-length, and cut for the shorter ones; 0 is the still frame alone, no depth). Chooses the default. Run:
+(denoise.evaluation, over every pixel) for each history length, on the same rendered poses (the history rendered
+once, at the longest length, and cut for the shorter ones; 0 is the still frame alone, no depth). It chose the
+default. Run:
     python -m bench.eval_history_sweep [--scenes ...] [--lights ll ell] [--frames 2] [--lengths 0 1 4 8 16 24]
 """
 from __future__ import annotations

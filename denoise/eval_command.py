@@ -72,8 +72,8 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--history", type=int, default=DEFAULT_HISTORY, metavar="N",
                    help="feed the methods that fuse frames with depth (ir-fusion, clear-ir-fusion) the N frames "
                         "before each scored one, with their stereo depth, as `slam run` does; one-frame methods "
-                        f"score the frame alone either way; 0: every method sees still frames (default {DEFAULT_HISTORY}"
-                        ": ir-fusion's own history)")
+                        "score the frame alone either way; 0: every method sees still frames (default "
+                        f"{DEFAULT_HISTORY}: ir-fusion's own history)")
     p.add_argument("--history-decimate", type=int, default=DEFAULT_DECIMATE, metavar="K",
                    help="rendered history: every K-th frame of the 30 fps path before the pose (default "
                         f"{DEFAULT_DECIMATE}: {30 / DEFAULT_DECIMATE:g} fps, the quick bench's rate); --sim folders "

@@ -186,7 +186,8 @@ def test_eval_denoise_quick_writes_report_json_and_sheets(tmp_path, monkeypatch,
     monkeypatch.setattr(eval_command, "default_weights_path", lambda name: tmp_path / "none" / f"{name}.pt")
     out = tmp_path / "eval"
     rc = cli.main(["eval-denoise", "--out", str(out), "--quick", "--scale", "0.25", "--scenes", "test-office",
-                   "--lights", "well-lit", "ell", "--methods", "raw", "ir-classical", "ir-fusion", "clahe", "unet", "clear-ir",
+                   "--lights", "well-lit", "ell", "--methods", "raw", "ir-classical", "ir-fusion", "clahe", "unet",
+                   "clear-ir",
                    "--weights", f"unet={tmp_path / 'unet.pt'}", "--threads", "1", "--rounds", "1",
                    "--realir", str(realir_folder)])
     assert rc == 0
