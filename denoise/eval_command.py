@@ -7,6 +7,7 @@ against the clean target, raw and after a least-squares gain/offset fit; the dot
 and latency per 640×480 frame (report.md and the contact sheets: denoise.eval_report). Colour-stream methods
 (clahe, retinex, zero-dce, llformer, cidnet) enhance the colour frame, which is warped into IR1 through depth to be
 scored in the same pixels as the IR methods: every method is scored on the pixels both cameras see. See denoise.evaluation for the metrics and denoise.realir for the real frames.
+Methods that fuse frames with depth are fed the frames before each scored one (--history; denoise.eval_history).
 """
 from __future__ import annotations
 
