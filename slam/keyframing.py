@@ -13,7 +13,7 @@ import numpy as np
 from frontend.features import Features
 from slam.config import SlamConfig
 from slam.frame_timing import reached
-from slam.geometry import backproject, invert, transform
+from slam.geometry import backproject, invert, project, transform
 from slam.heap import release_free_heap
 from slam.keyframe_culling import cull_keyframes
 from slam.local_mapping import triangulate_checked
@@ -34,9 +34,11 @@ class FrameRecord:
 
 
 def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamConfig, ref_best: int = 0,
-                 posed_by_depth: bool = False) -> bool:
+                 posed_by_depth: bool = False, view_overlap: float | None = None) -> bool:
     """Whether a tracked frame `since_s` seconds after the last keyframe becomes one: its tracked points dropped below
-    a share of the reference keyframe's determined points, or the longest interval passed; never sooner than the
+    a share of the reference keyframe's determined points (RGB-D, `view_overlap` given: the share of its depth
+    keypoints in the reference's view dropped under `keyframe_view_overlap` instead), or the longest interval
+    passed; never sooner than the
     shortest interval, unless the tracking weakened: under `keyframe_weak_ratio` of `ref_best`, the most inliers a
     frame has had against this reference (RGB-D, ORB-SLAM2's; 0: never), which a depth-posed frame may be with fewer
     than `keyframe_min_tracked`. In seconds, so that one configuration serves every frame rate: at 30 Hz a dark frame
@@ -50,7 +52,23 @@ def keyframe_due(since_s: float, n_inliers: int, ref_tracked: int, config: SlamC
         return True
     if not reached(since_s, c.keyframe_min_interval_s):
         return False
+    if view_overlap is not None:
+        return view_overlap < c.keyframe_view_overlap or reached(since_s, c.keyframe_max_interval_s)
     return n_inliers < c.keyframe_tracked_ratio * ref_tracked or reached(since_s, c.keyframe_max_interval_s)
+
+
+def view_overlap(K: np.ndarray, size: tuple[int, int], T_world_cam: np.ndarray, T_world_ref: np.ndarray,
+                 keypoints: np.ndarray, kp_depth: np.ndarray) -> float:
+    """Share of a frame's keypoints with depth (> 0) whose 3-D point lies in the reference camera's view: in front
+    of it and inside its image (1.0 without any depth: nothing says the view moved)."""
+    has = kp_depth > 0
+    if not has.any():
+        return 1.0
+    X = transform(T_world_cam, backproject(K, keypoints[has].astype(np.float64), kp_depth[has]))
+    uv, z = project(K, invert(T_world_ref), X)
+    w, h = size
+    inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+    return float(inside.mean())
 
 
 class Keyframing:
@@ -103,18 +121,23 @@ class Keyframing:
         young = free & ~made & (cand.kf_id > len(self.map.keyframes) - c.flow_candidate_keyframes)
         return cand.subset(np.flatnonzero(made)), X[made], cand.subset(np.flatnonzero(young))
 
-    def _need_keyframe(self, t: float, est: FrameEstimate) -> bool:
-        """ORB-SLAM's rule, simplified for synchronous mapping (keyframe_due). A point is determined by two views in
-        monocular mode but by one with depth, so a fresh RGB-D keyframe's points count from the start (counting
-        only points seen twice left RGB-D with nothing to compare against: no keyframe until the longest interval).
-        RGB-D also keyframes early when the tracking weakens against the reference (its points come from the depth,
-        so a keyframe renews the map at once; monocular ones need parallax)."""
+    def _need_keyframe(self, t: float, est: FrameEstimate, features: Features, kp_depth: np.ndarray | None) -> bool:
+        """ORB-SLAM's rule, simplified for synchronous mapping (keyframe_due). Monocular: against the reference's
+        points seen twice. RGB-D: against how much of the frame's depth the reference keyframe sees (view_overlap),
+        so that a view the reference already covers makes no keyframe however few points the dark frame matches
+        (counting the reference's points made every 5 fps frame one). RGB-D also keyframes early when the tracking
+        weakens against the reference (its points come from the depth, so a keyframe renews the map at once;
+        monocular ones need parallax)."""
         ref_pts = self.map.keyframe_points(self._ref_kf)
-        ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
+        ref_tracked = int((self.map.points.n_obs[ref_pts] >= 2).sum())
+        overlap = None
         if self.mode == "rgbd":
             self._ref_best_inliers = max(self._ref_best_inliers, est.n_inliers)
+            if kp_depth is not None:
+                overlap = view_overlap(self.K, features.image_size, est.T_world_cam, self._ref_kf.T_world_cam,
+                                       features.keypoints, kp_depth)
         return keyframe_due(t - self._last_kf_t, est.n_inliers, ref_tracked, self.config, self._ref_best_inliers,
-                            est.from_depth)
+                            est.from_depth, overlap)
 
     def _insert_keyframe(self, index: int, t: float, features: Features, kp_depth: np.ndarray | None,
                          est: FrameEstimate) -> None:

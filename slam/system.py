@@ -393,7 +393,7 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         if self._followed_at != index:  # posed without optical flow (depth odometry, or no image): nothing moved them
             self._candidates = None
         t0 = time.perf_counter()
-        make_kf = self._need_keyframe(t, est)
+        make_kf = self._need_keyframe(t, est, features, kp_depth)
         lat["keyframe_decision"] = (time.perf_counter() - t0) * 1e3
         loop_closed: bool | None = False
         if make_kf:  # the result has the tracked pose: mapping (maybe still running) refines the keyframe's
