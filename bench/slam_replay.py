@@ -3,15 +3,18 @@ replay it through the Slam of the code in the current directory: the denoiser ru
 code versions compare on the same inputs (docs/tracker-speed.md "Fewer RGB-D keyframes").
 
 python -m bench.slam_replay record OUT.pkl -- SLAM-RUN-ARGS (e.g. BAG --frontend clear-ir-fast --mode rgbd --serial)
-python -m bench.slam_replay replay OUT.pkl GROUNDTRUTH.tum
+python -m bench.slam_replay replay OUT.pkl GROUNDTRUTH.tum [--max-frames N] [--set FIELD=VALUE ...]
 
-A replay prints the frames, keyframes made, ATE (se3) and its share of the path, frames posed by depth, and frames
-lost. The pickle holds the run's own objects: replay it only with code whose classes it was recorded with."""
+A replay prints the frames, keyframes made, kept and culled, map points, loops, ATE (se3) and its share of the path,
+frames posed by depth, and frames lost. The pickle holds the run's own objects: replay it only with code whose
+classes it was recorded with (or a later version of them: a field added to SlamConfig since takes its default)."""
 import argparse
+import dataclasses
 import pickle
 import sys
 
 import slam.system
+from bench.slam_config_run import overrides
 from datasets.atomic import atomic_write_bytes
 from datasets.trajectory import read_tum
 from slam.evaluation import ate, path_length
@@ -39,17 +42,21 @@ def record(out: str, run_args: list[str]) -> int:
     return rc
 
 
-def replay(path: str, ground_truth: str) -> int:
+def replay(path: str, ground_truth: str, max_frames: int | None = None, settings: tuple[str, ...] = ()) -> int:
     with open(path, "rb") as f:
         r = pickle.load(f)
-    s = slam.system.Slam(r["camera"], r["mode"], r["config"], r["matcher"], r["vocabulary"],
+    config = dataclasses.replace(r["config"], **overrides(list(settings)))
+    s = slam.system.Slam(r["camera"], r["mode"], config, r["matcher"], r["vocabulary"],
                          frame_matcher=r["frame_matcher"])
-    n_kf = sum(s.process(t, features, depth, image).is_keyframe for t, features, depth, image in r["frames"])
+    frames = r["frames"][:max_frames]
+    n_kf = sum(s.process(t, features, depth, image).is_keyframe for t, features, depth, image in frames)
     s.finish()
     result = ate(read_tum(ground_truth), s.trajectory(), "se3")
     share = 100 * result.stats.rmse / path_length(result.gt)
-    print(f"{len(r['frames'])} frames, {n_kf} keyframes, ATE {result.stats.rmse:.4f} m ({share:.2f} % of path), "
-          f"posed by depth {s.stats.n_depth_posed}, lost {s.stats.n_lost}")
+    st = s.stats
+    print(f"{len(frames)} frames, {n_kf} keyframes made ({st.n_keyframes} kept, {st.n_keyframes_culled} culled), "
+          f"{st.n_map_points} map points, loops {st.n_loops_accepted} accepted / {st.n_loops_rejected} refused, "
+          f"ATE {result.stats.rmse:.4f} m ({share:.2f} % of path), posed by depth {st.n_depth_posed}, lost {st.n_lost}")
     return 0
 
 
@@ -62,10 +69,12 @@ def main() -> int:
     rep = sub.add_parser("replay")
     rep.add_argument("recording")
     rep.add_argument("ground_truth")
+    rep.add_argument("--max-frames", type=int, default=None, help="replay only the first N frames")
+    rep.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE", help="SlamConfig fields to override")
     args = p.parse_args()
     if args.verb == "record":
         return record(args.out, [a for a in args.run_args if a != "--"])
-    return replay(args.recording, args.ground_truth)
+    return replay(args.recording, args.ground_truth, args.max_frames, tuple(args.set))
 
 
 if __name__ == "__main__":
