@@ -55,13 +55,13 @@ class SlamConfig:
     # against the reference (RGB-D, ORB-SLAM2's: the depth renews the map before dark matches fade; docs/tracker-speed.md
     # "Fewer RGB-D keyframes")
     keyframe_max_interval_s: float = 2.0  # and at the latest this long after it
-    # RGB-D: a frame becomes one when under this share of its keypoints with depth lie in the reference keyframe's
-    # view (in front of it, inside its image): ORB-SLAM2's "the tracked map covers the view poorly", measured on the
-    # depth, because dark 5 fps frames match 10-15 % of their keypoints even to the keyframe just before, so its
-    # count rules (tracked points under 0.75 of the reference's seen three times, under 100 tracked close points)
-    # held on every frame and every frame became a keyframe (2962 of 2973; docs/tracker-speed.md "Keyframes on a
-    # revisit")
-    keyframe_view_overlap: float = 0.8
+    # RGB-D, when set (0: off): a frame becomes one when under this share of its keypoints with depth lie in the
+    # reference keyframe's view (in front of it, inside its image), instead of the tracked share of the reference's
+    # points: dark 5 fps frames match 10-15 % of their keypoints even to the keyframe just before, so that rule (and
+    # ORB-SLAM2's counts) held on every frame and every frame became a keyframe (2962 of 2973). 0.8 makes 4.6x fewer
+    # keyframes and 6x fewer points on the laps stand-in, but closes no loops there and doubles 30 Hz FB's error
+    # (0.2 -> 0.6 % of path), so it is off (docs/tracker-speed.md "Keyframes on a revisit")
+    keyframe_view_overlap: float = 0.0
     keyframe_min_tracked: int = 15
     # keyframe culling (ORB-SLAM's): a keyframe goes when this share of its points is seen by this many others.
     # RGB-D maps only: in a monocular map a culled view leaves two-view points under-determined, and on the synthetic

@@ -122,18 +122,20 @@ class Keyframing:
         return cand.subset(np.flatnonzero(made)), X[made], cand.subset(np.flatnonzero(young))
 
     def _need_keyframe(self, t: float, est: FrameEstimate, features: Features, kp_depth: np.ndarray | None) -> bool:
-        """ORB-SLAM's rule, simplified for synchronous mapping (keyframe_due). Monocular: against the reference's
-        points seen twice. RGB-D: against how much of the frame's depth the reference keyframe sees (view_overlap),
-        so that a view the reference already covers makes no keyframe however few points the dark frame matches
-        (counting the reference's points made every 5 fps frame one). RGB-D also keyframes early when the tracking
-        weakens against the reference (its points come from the depth, so a keyframe renews the map at once;
-        monocular ones need parallax)."""
+        """ORB-SLAM's rule, simplified for synchronous mapping (keyframe_due). A point is determined by two views in
+        monocular mode but by one with depth, so a fresh RGB-D keyframe's points count from the start (counting
+        only points seen twice left RGB-D with nothing to compare against: no keyframe until the longest interval).
+        With `keyframe_view_overlap` set, RGB-D compares how much of the frame's depth the reference keyframe sees
+        instead (view_overlap), so that a view the reference covers makes no keyframe however few points the dark
+        frame matches (counting the reference's points made every 5 fps frame one). RGB-D also keyframes early when
+        the tracking weakens against the reference (its points come from the depth, so a keyframe renews the map at
+        once; monocular ones need parallax)."""
         ref_pts = self.map.keyframe_points(self._ref_kf)
-        ref_tracked = int((self.map.points.n_obs[ref_pts] >= 2).sum())
+        ref_tracked = int((self.map.points.n_obs[ref_pts] >= (1 if self.mode == "rgbd" else 2)).sum())
         overlap = None
         if self.mode == "rgbd":
             self._ref_best_inliers = max(self._ref_best_inliers, est.n_inliers)
-            if kp_depth is not None:
+            if kp_depth is not None and self.config.keyframe_view_overlap > 0:
                 overlap = view_overlap(self.K, features.image_size, est.T_world_cam, self._ref_kf.T_world_cam,
                                        features.keypoints, kp_depth)
         return keyframe_due(t - self._last_kf_t, est.n_inliers, ref_tracked, self.config, self._ref_best_inliers,

@@ -1,4 +1,4 @@
-"""RGB-D at 5 fps: a view the reference keyframe already covers makes no keyframe, however few points the frame
+"""RGB-D at 5 fps with `keyframe_view_overlap`: a view the reference keyframe already covers makes no keyframe, however few points the frame
 matches. Counting the reference's points made every 5 fps frame a keyframe (2962 of 2973 on a 10-minute drive;
 docs/tracker-speed.md "Keyframes on a revisit")."""
 import numpy as np
@@ -36,7 +36,7 @@ def test_view_overlap_is_the_share_of_the_frames_depth_the_reference_sees():
 
 
 def test_an_uncovered_view_makes_a_keyframe_after_the_shortest_interval_only():
-    c = SlamConfig()
+    c = SlamConfig(keyframe_view_overlap=0.8)
     assert not keyframe_due(0.2, 50, 500, c, view_overlap=0.95)  # few matches, but the reference sees the view
     assert keyframe_due(0.2, 50, 500, c, view_overlap=0.5)
     assert not keyframe_due(0.1, 50, 500, c, view_overlap=0.5)  # not sooner than the shortest interval
@@ -51,12 +51,12 @@ def test_rgbd_at_5_fps_makes_keyframes_only_where_the_map_does_not_cover_the_vie
     at_5_fps = at_5_fps[full.t[at_5_fps] - full.t[0] <= 15.0]
     gt = Trajectory(full.t[at_5_fps], full.poses[at_5_fps])
     assert np.median(np.diff(gt.t)) == pytest.approx(0.2, rel=0.05)
-    slam = Slam(CAM, "rgbd", SlamConfig())
+    slam = Slam(CAM, "rgbd", SlamConfig(keyframe_view_overlap=0.8))
     results = [slam.process(f.t, f.features, f.depth) for f in sequence(world, CAM, gt, SENSOR, seed=3,
                                                                          with_depth=True)]
     assert all(r.state is TrackingState.OK for r in results)
     n_kf = sum(r.is_keyframe for r in results)
-    # counting the reference's points made a keyframe of every frame
+    # 14 of 76 here (0.027 % of path); counting the reference's points made 75 (0.036 %)
     assert 3 <= n_kf <= len(results) / 4, n_kf
     result = ate(gt, slam.trajectory(), "se3")
     assert result.stats.rmse < 0.001 * path_length(gt), result.stats.rmse
