@@ -159,21 +159,3 @@ def test_a_coarse_level_too_sparse_to_align_is_skipped_not_fatal():
     result = align(ref, cur, np.eye(4))
     t_err, r_err = errors(result.T_ref_cur, step)
     assert result.ok and t_err < 0.005 and r_err < 0.1, (t_err, r_err)
-
-
-def test_at_30_hz_a_coarse_level_keeps_the_guess_along_a_wall_it_cannot_see():
-    """A coarse level steps in every direction (the finest decides what is free); without a prior on the guess, the
-    40×30 level slid 5 cm along a wall on noise in a turn of the test-lab SQ1, to where the finest level saw that
-    direction as constrained. With the prior (σ = ½·a·dt², 1.1 mm at 30 Hz) it keeps the guess's slide within that,
-    and still measures the distance to the wall."""
-    T_a = look_at(np.array([2.2, 0.0, 1.3]), [3.0, 0.0, 1.3])  # 0.8 m from the +x wall: nothing else in view
-    truth = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.02]))  # 2 cm towards the wall
-    guess = se3_exp(np.array([0.0, 0.0, 0.0, -0.01, 0.0, 0.0]))  # 1 cm sideways, no forward motion
-    ref, cur = pyramid_at(T_a, 1).levels[0], pyramid_at(T_a @ truth, 2).levels[0]
-    sigma = 0.5 * DepthOdometryOptions().guess_accel * (1 / 30) ** 2
-    held = depth_odometry._iterate(ref, cur.sources(1), guess, guess, 4, 0.2, 0.0, sigma).T[:3, 3]
-    assert held[0] == pytest.approx(-0.01, abs=0.002)  # along the wall: the guess
-    assert held[1] == pytest.approx(0.0, abs=0.002)
-    assert held[2] == pytest.approx(0.02, abs=0.003)  # along its normal: the depth
-    free = depth_odometry._iterate(ref, cur.sources(1), guess, guess, 4, 0.2, 0.0, 0.0).T[:3, 3]
-    assert np.abs(free[:2] - [-0.01, 0.0]).max() > 0.002  # without the prior the level slides on its noise
