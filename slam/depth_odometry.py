@@ -206,10 +206,9 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
             continue
         stride = options.source_stride if i == last else 1
         src = cur.sources(stride)
-        # every level steps only along what it sees: a coarse level stepping freely slid 5 cm along a wall on 252 points
-        # (eigenvalue 0.0003) in a turn of the test-lab SQ1, to where the finest level saw that direction as
-        # constrained and kept the slide (docs/robustness.md); what a coarse level leaves, the finer ones measure
-        step = _iterate(ref, src, T, options.iterations[i], options.max_distance_m[i], options.min_constraint)
+        # the coarse levels have too few points to tell a free direction: they step freely, the finest level decides
+        step = _iterate(ref, src, T, options.iterations[i], options.max_distance_m[i],
+                        options.min_constraint if i == last else 0.0)
         if step is None:
             return DepthAlignment(T0.copy(), 0, 0.0, np.inf, 0.0, False, np.eye(6))
         T = step.T

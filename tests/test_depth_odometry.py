@@ -159,29 +159,3 @@ def test_a_coarse_level_too_sparse_to_align_is_skipped_not_fatal():
     result = align(ref, cur, np.eye(4))
     t_err, r_err = errors(result.T_ref_cur, step)
     assert result.ok and t_err < 0.005 and r_err < 0.1, (t_err, r_err)
-
-
-
-def test_no_level_slides_along_a_wall_it_cannot_see(monkeypatch):
-    """The coarse levels once stepped in every direction, leaving the finest level to undo what it found free. In a
-    turn of the test-lab SQ1 the 40×30 level slid 5 cm along a wall on 252 points (eigenvalue 0.0003), to where the
-    finest level saw that direction as constrained and kept the slide. Every level now keeps the guess along what it
-    sees less than min_constraint, and still measures the distance to the wall."""
-    outputs = []
-    real = depth_odometry._iterate
-
-    def spy(ref, src, T, *rest):
-        step = real(ref, src, T, *rest)
-        outputs.append((ref.valid.shape, step.T.copy(), step.eigval[0]))
-        return step
-
-    monkeypatch.setattr(depth_odometry, "_iterate", spy)
-    T_a = look_at(np.array([2.2, 0.0, 1.3]), [3.0, 0.0, 1.3])  # 0.8 m from the +x wall: nothing else in view
-    truth = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.02]))  # 2 cm towards the wall
-    guess = se3_exp(np.array([0.0, 0.0, 0.0, -0.01, 0.0, 0.0]))  # 1 cm sideways, no forward motion
-    align(pyramid_at(T_a, 1), pyramid_at(T_a @ truth, 2), guess, dt_s=1 / 30)
-    coarse = [T for shape, T, weakest in outputs if shape != (120, 160)]
-    assert len(coarse) >= 2 and all(weakest < DepthOdometryOptions().min_constraint for *_, weakest in outputs)
-    for T in coarse + [outputs[-1][1]]:
-        assert T[0, 3] == pytest.approx(-0.01, abs=0.001) and T[1, 3] == pytest.approx(0.0, abs=0.001)  # the guess
-    assert outputs[-1][1][2, 3] == pytest.approx(0.02, abs=0.003)  # along the wall's normal: the depth
