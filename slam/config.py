@@ -83,8 +83,9 @@ class SlamConfig:
     depth_odometry: bool = True  # pose by point-to-plane ICP against the frame before (slam/depth_odometry.py)
     depth_feature_agreement: float = 0.8  # the ICP pose from the motion model stands if it keeps this share of the
     # last frame's inliers, and against ICP from the features' pose if it keeps this share of that one's
-    free_motion_accel: float = 2.0  # m/s²: along what the depth leaves free the motion model's guess is trusted to
-    # ½·a·dt² (1.1 mm at 30 Hz, 4 cm at 5 fps), weighed against the features' information there
+    free_motion_accel: float = 2.0  # m/s²: the motion model's guess is trusted to ½·a·dt² (1.1 mm at 30 Hz, 4 cm at
+    # 5 fps): a prior on the coarse ICP levels' translation, and along what the depth leaves free weighed against the
+    # features
 
     # local mapping
     triangulation_neighbours: int = 6

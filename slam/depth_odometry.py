@@ -3,9 +3,9 @@
 The D455's depth comes from matching its two IR images on the projector's dots, so it stays dense in the dark, where
 the denoised IR gives few repeatable corners. Projective data association over a coarse-to-fine pyramid
 (KinectFusion, Newcombe et al. 2011) and the linearised point-to-plane error (Low 2004), Huber-weighted at a robust
-scale of the residuals. Along a direction the geometry leaves unconstrained (sliding along a wall) the guess is kept and
-returned as free, for the features to weigh in; a guess the motion model got wrong by a turn step is first re-turned by
-a coarse yaw search.
+scale of the residuals; the coarse levels weigh the guess's translation as a prior. Along a direction the geometry
+leaves unconstrained (sliding along a wall) the guess is kept and returned as free, for the features to weigh in; a
+guess the motion model got wrong by a turn step is first re-turned by a coarse yaw search.
 """
 from __future__ import annotations
 
@@ -31,6 +31,8 @@ class DepthOdometryOptions:
     turn_step_dps: float = 15.0  # × the frame interval: 3° steps at 5 fps, 0.5° at 30 Hz
     min_inlier_share: float = 0.7  # of the current frame's points, at the finest level
     min_constraint: float = 0.018  # eigenvalue of the per-point information below which a direction is left free
+    guess_accel: float = 2.0  # m/s²: the guess's translation is trusted to ½·a·dt² (1.1 mm at 30 Hz, 4 cm at 5 fps), a
+    # prior weighed against the depth at the coarse levels (SlamConfig.free_motion_accel sets it in `slam run`)
     min_level_points: int = 200  # a coarse level with fewer valid pixels in either frame is skipped: at 3 m the
     # coarsest (40×30) kept 40 of its 1200 pixels (noisy far depth fails the one-surface test of _halve), and ICP
     # there gave no pose on 40 of the first 60 frames of the paper's FB in test-lab, the camera standing still
@@ -140,9 +142,12 @@ class _Step:
     eigvec: np.ndarray
 
 
-def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, max_distance: float,
-             min_constraint: float) -> _Step | None:
-    """Gauss-Newton on the point-to-plane error of src (N×3, current camera) against ref; None: no overlap."""
+def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, T0: np.ndarray, iterations: int, max_distance: float,
+             min_constraint: float, guess_sigma_m: float) -> _Step | None:
+    """Gauss-Newton on the point-to-plane error of src (N×3, current camera) against ref, with a prior at the guess T0
+    of standard deviation `guess_sigma_m` on the translation (0: none); None: no overlap. The prior is weighed against
+    the residuals' own spread, so a direction the depth sees far less than the guess is known keeps the guess, graded
+    by its information: a level with few points cannot slide along a wall on noise."""
     step = None
     h, w = ref.valid.shape
     for _ in range(iterations):
@@ -153,7 +158,10 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, iterations: int, m
         eigval, eigvec = np.linalg.eigh(H / n)
         constrained = eigval >= min_constraint  # no step along a direction the geometry leaves free
         V = eigvec[:, constrained]
-        delta = -V @ ((V.T @ g) / (n * eigval[constrained] + 1e-9))  # (H + 1e-9·I)⁻¹g within the constrained span
+        if guess_sigma_m > 0:  # MAP: Σr² + (rmse/σ)²·|v − v0|², v the twist's translation (to first order from T0)
+            weight = np.diag([0.0, 0, 0, 1, 1, 1]) * (rmse / guess_sigma_m) ** 2
+            H, g = H + weight, g + weight @ se3_log(T @ invert(T0))
+        delta = -V @ np.linalg.solve(V.T @ H @ V + 1e-9 * np.eye(V.shape[1]), V.T @ g)  # within the constrained span
         T = se3_exp(delta) @ T
         step = _Step(T, n, rmse, eigval, eigvec)
         if np.abs(delta).max() < 1e-6:
@@ -183,22 +191,23 @@ def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
     geometry leaves free (solution remapping, Zhang, Kaess & Singh 2016) it keeps the guess. ICP runs from the guess
     and, where the coarse yaw search prefers another turn, from that too; the alignment that explains more of the
     frame wins (the coarsest depth alone sometimes prefers a wrong turn by a step). `dt_s`: seconds between the two
-    frames, which sizes the yaw search (default: 5 fps)."""
+    frames, which sizes the yaw search and the prior on the guess's translation (default: 5 fps)."""
     T0 = orthonormalised(T_ref_cur)
-    result = _refine(reference, current, T0, T0, options)
+    sigma = 0.5 * options.guess_accel * dt_s ** 2 if dt_s > 0 else 0.0
+    result = _refine(reference, current, T0, T0, options, sigma)
     if options.turn_search_dps > 0 and dt_s > 0:
         coarse = current.levels[0]
         turned = _best_turn(reference.levels[0], coarse.sources(1), T0, options, dt_s)
         if not np.array_equal(turned, T0):
-            other = _refine(reference, current, turned, T0, options)
+            other = _refine(reference, current, turned, T0, options, sigma)
             if (other.ok, other.inlier_share) > (result.ok, result.inlier_share):
                 result = other
     return result
 
 
 def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: np.ndarray,
-            options: DepthOdometryOptions) -> DepthAlignment:
-    """Coarse-to-fine ICP from T; free directions keep the guess T0."""
+            options: DepthOdometryOptions, guess_sigma_m: float) -> DepthAlignment:
+    """Coarse-to-fine ICP from T, with the prior at the guess T0; free directions keep T0."""
     step = None
     last = len(reference.levels) - 1
     for i, (ref, cur) in enumerate(zip(reference.levels, current.levels)):
@@ -206,9 +215,12 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
             continue
         stride = options.source_stride if i == last else 1
         src = cur.sources(stride)
-        # the coarse levels have too few points to tell a free direction: they step freely, the finest level decides
-        step = _iterate(ref, src, T, options.iterations[i], options.max_distance_m[i],
-                        options.min_constraint if i == last else 0.0)
+        # the coarse levels have too few points to tell a free direction (the finest level decides): they step in every
+        # direction, weighed against the prior on the guess. Stepping freely, the coarsest slid 5 cm along a wall on
+        # 252 points in a turn of the test-lab SQ1, to where the finest saw that direction as constrained; stepping
+        # only along what they see, they lost the start of the test-lab FB (docs/robustness.md)
+        step = _iterate(ref, src, T, T0, options.iterations[i], options.max_distance_m[i],
+                        *((options.min_constraint, 0.0) if i == last else (0.0, guess_sigma_m)))
         if step is None:
             return DepthAlignment(T0.copy(), 0, 0.0, np.inf, 0.0, False, np.eye(6))
         T = step.T
@@ -216,8 +228,8 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
     if free.any():  # early steps, before the rotation was right, may have moved along a free direction: undo that
         constrained = step.eigvec[:, ~free]
         T = se3_exp(constrained @ (constrained.T @ se3_log(T @ invert(T0)))) @ T0
-        step = _iterate(reference.levels[last], src, T, options.iterations[last], options.max_distance_m[last],
-                        options.min_constraint) or step
+        step = _iterate(reference.levels[last], src, T, T0, options.iterations[last], options.max_distance_m[last],
+                        options.min_constraint, 0.0) or step
     share = step.n_inliers / max(len(src), 1)
     free = step.eigval < options.min_constraint
     # a free direction that is mostly rotation: the guess's turn rate decided it, and that is what a motion model gets

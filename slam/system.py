@@ -35,7 +35,7 @@ from frontend.features import Features
 from slam.bundle_adjustment import BundleOptions
 from slam.config import SlamConfig
 from slam.depth import depth_at_keypoints
-from slam.depth_odometry import DepthPyramid, align, depth_pyramid
+from slam.depth_odometry import DepthOdometryOptions, DepthPyramid, align, depth_pyramid
 from slam.frame_timing import RecentFrames, share_of, weight_over
 from slam.geometry import adjoint, invert
 from slam.global_bundle import global_bundle_adjust
@@ -368,7 +368,8 @@ class Slam(Initialisation, Keyframing, ConcurrentMapping):
         if self._pyramid is None or self._depth_pyramid is None or self._last_index != index - 1:
             return None
         t0 = time.perf_counter()
-        result = align(self._depth_pyramid, self._pyramid, invert(self._last_T) @ T_guess, dt_s=t - self._last_t)
+        options = DepthOdometryOptions(guess_accel=self.config.free_motion_accel)
+        result = align(self._depth_pyramid, self._pyramid, invert(self._last_T) @ T_guess, options, t - self._last_t)
         lat["depth_odometry"] = lat.get("depth_odometry", 0.0) + (time.perf_counter() - t0) * 1e3
         if not result.ok:
             return None

@@ -159,3 +159,46 @@ def test_a_coarse_level_too_sparse_to_align_is_skipped_not_fatal():
     result = align(ref, cur, np.eye(4))
     t_err, r_err = errors(result.T_ref_cur, step)
     assert result.ok and t_err < 0.005 and r_err < 0.1, (t_err, r_err)
+
+
+def test_no_level_slides_along_a_wall_it_cannot_see(monkeypatch):
+    """The coarse levels once stepped in every direction, leaving the finest level to undo what it found free. In a
+    turn of the test-lab SQ1 the 40×30 level slid 5 cm along a wall on 252 points (eigenvalue 0.0003), to where the
+    finest level saw that direction as constrained and kept the slide. At 30 Hz every level now keeps the guess along
+    a wall it cannot see (the coarse ones by the prior on the guess's translation, the finest by leaving it free), and
+    the distance to the wall is still measured."""
+    outputs = []
+    real = depth_odometry._iterate
+
+    def spy(ref, src, T, *rest):
+        step = real(ref, src, T, *rest)
+        outputs.append((ref.valid.shape, step.T.copy(), step.eigval[0]))
+        return step
+
+    monkeypatch.setattr(depth_odometry, "_iterate", spy)
+    T_a = look_at(np.array([2.2, 0.0, 1.3]), [3.0, 0.0, 1.3])  # 0.8 m from the +x wall: nothing else in view
+    truth = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.02]))  # 2 cm towards the wall
+    guess = se3_exp(np.array([0.0, 0.0, 0.0, -0.01, 0.0, 0.0]))  # 1 cm sideways, no forward motion
+    align(pyramid_at(T_a, 1), pyramid_at(T_a @ truth, 2), guess, dt_s=1 / 30)
+    coarse = [T for shape, T, weakest in outputs if shape != (120, 160)]
+    assert len(coarse) >= 2 and all(weakest < DepthOdometryOptions().min_constraint for *_, weakest in outputs)
+    for T in coarse + [outputs[-1][1]]:
+        assert T[0, 3] == pytest.approx(-0.01, abs=0.001) and T[1, 3] == pytest.approx(0.0, abs=0.001)  # the guess
+    assert outputs[-1][1][2, 3] == pytest.approx(0.02, abs=0.003)  # along the wall's normal: the depth
+
+
+def test_at_30_hz_a_coarse_level_keeps_the_guess_along_a_wall_it_cannot_see():
+    """A coarse level steps in every direction (the finest decides what is free), weighed against the prior on the
+    guess's translation (σ = ½·a·dt², 1.1 mm at 30 Hz): along a wall it cannot see it keeps the guess, and it still
+    measures the distance to the wall. Without the prior it slides on its noise."""
+    T_a = look_at(np.array([2.2, 0.0, 1.3]), [3.0, 0.0, 1.3])  # 0.8 m from the +x wall: nothing else in view
+    truth = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.02]))  # 2 cm towards the wall
+    guess = se3_exp(np.array([0.0, 0.0, 0.0, -0.01, 0.0, 0.0]))  # 1 cm sideways, no forward motion
+    ref, cur = pyramid_at(T_a, 1).levels[0], pyramid_at(T_a @ truth, 2).levels[0]
+    sigma = 0.5 * DepthOdometryOptions().guess_accel * (1 / 30) ** 2
+    held = depth_odometry._iterate(ref, cur.sources(1), guess, guess, 4, 0.2, 0.0, sigma).T[:3, 3]
+    assert held[0] == pytest.approx(-0.01, abs=0.002)  # along the wall: the guess
+    assert held[1] == pytest.approx(0.0, abs=0.002)
+    assert held[2] == pytest.approx(0.02, abs=0.003)  # along its normal: the depth
+    free = depth_odometry._iterate(ref, cur.sources(1), guess, guess, 4, 0.2, 0.0, 0.0).T[:3, 3]
+    assert np.abs(free[:2] - [-0.01, 0.0]).max() > 0.002  # without the prior the level slides on its noise
