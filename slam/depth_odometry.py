@@ -190,7 +190,7 @@ def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
     """The pose of the current frame in the reference frame's camera, refined from T_ref_cur; along directions the
     geometry leaves free (solution remapping, Zhang, Kaess & Singh 2016) it keeps the guess. ICP runs from the guess
     and, where the coarse yaw search prefers another turn, from that too; the alignment that explains more of the
-    frame wins (the coarsest depth alone sometimes prefers a wrong turn by a step). `dt_s`: seconds between the two
+    frame's inliers more closely (lower rmse) wins (the coarsest depth alone sometimes prefers a wrong turn by a step). `dt_s`: seconds between the two
     frames, which sizes the yaw search and the prior on the guess's translation (default: 5 fps)."""
     T0 = orthonormalised(T_ref_cur)
     sigma = 0.5 * options.guess_accel * dt_s ** 2 if dt_s > 0 else 0.0
@@ -200,7 +200,7 @@ def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
         turned = _best_turn(reference.levels[0], coarse.sources(1), T0, options, dt_s)
         if not np.array_equal(turned, T0):
             other = _refine(reference, current, turned, T0, options, sigma)
-            if (other.ok, other.inlier_share) > (result.ok, result.inlier_share):
+            if (other.ok, -other.rmse_m) > (result.ok, -result.rmse_m):
                 result = other
     return result
 
