@@ -48,7 +48,7 @@ def test_recovers_a_step_and_a_missed_turn_where_three_planes_are_seen():
 
 def test_a_wrong_pick_of_the_yaw_search_does_not_override_a_good_guess(monkeypatch):
     """The coarsest depth alone sometimes prefers a wrong turn; ICP also runs from the guess itself, and the
-    alignment that explains more of the frame wins (here the search is made to pick a 25° wrong turn)."""
+    alignment whose inliers fit closer wins (here the search is made to pick a 25° wrong turn)."""
     T_a = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
     step = se3_exp(np.array([0.0, 0.0, 0.0, 0.02, 0.0, 0.08]))
     wrong = se3_exp(np.array([0.0, np.radians(25.0), 0.0, 0.0, 0.0, 0.0]))
@@ -56,6 +56,22 @@ def test_a_wrong_pick_of_the_yaw_search_does_not_override_a_good_guess(monkeypat
     result = align(pyramid_at(T_a, 1), pyramid_at(T_a @ step, 2), step)
     t_err, r_err = errors(result.T_ref_cur, step)
     assert result.ok and t_err < 0.005 and r_err < 0.1, (t_err, r_err)
+
+
+def test_of_two_converged_starts_the_closer_fit_wins_not_the_larger_share(monkeypatch):
+    """At a pose slid along a wall more of the frame lies within the inlier distance, less closely (test-lab SQ1,
+    frame 413: share 0.967 against 0.956 at the true step, rmse 0.0181 against 0.0176 m): the lower rmse wins."""
+    true_step, slid = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.01])), se3_exp(np.array([0.0, 0, 0, 0.04, 0, 0.01]))
+
+    def refine(reference, current, T, T0, options, sigma):
+        share, rmse = (0.967, 0.0181) if T[0, 3] > 0.02 else (0.956, 0.0176)
+        return depth_odometry.DepthAlignment(T, 1000, share, rmse, 0.05, True, np.zeros((6, 0)))
+
+    monkeypatch.setattr(depth_odometry, "_refine", refine)
+    for guess, turned in ((true_step, slid), (slid, true_step)):  # either start may be the motion model's
+        monkeypatch.setattr(depth_odometry, "_best_turn", lambda ref, src, T, options, dt_s, turned=turned: turned)
+        result = align(pyramid_at(np.eye(4)), pyramid_at(np.eye(4)), guess, dt_s=1 / 30)
+        assert np.allclose(result.T_ref_cur, true_step, atol=1e-9)
 
 
 def test_the_yaw_search_spans_the_turn_a_frame_interval_allows(monkeypatch):
