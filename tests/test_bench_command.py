@@ -163,6 +163,27 @@ def test_a_cached_sequence_is_reused_only_when_rendered_alike(tmp_path):
     assert not rendered(folder, sim_argv(seq, s, color=False))
 
 
+def test_a_render_redone_for_its_colour_says_so(tmp_path, monkeypatch):
+    """A cached render made without colour is rendered again for a colour frontend (minutes at 30 Hz): one line
+    says why, where a user would otherwise see a cache that did not hold."""
+    from datasets.sim import command as sim
+    from slam.bench.sequences import render
+
+    seq = Sequence("test-office", "fb", "ell", 0)
+    s = bench.settings_from(parse("--out", tmp_path, "--max-frames", "5"))
+    folder = s.sequences / seq.name
+    folder.mkdir(parents=True)
+    (folder / "seq.bag").write_bytes(b"x")
+    (folder / "meta.json").write_text(json.dumps({"interrupted": False}))
+    (folder / SIM_RECORD).write_text(json.dumps({"argv": sim_argv(seq, s, color=False)}))
+    rendered_with = []
+    monkeypatch.setattr(sim, "run", lambda args: rendered_with.append(args.no_color) or 0)
+    said = []
+    assert render(seq, s, True, said.append) == folder / "seq.bag"
+    assert rendered_with == [False] and "no colour stream" in said[0]
+    assert json.loads((folder / SIM_RECORD).read_text())["argv"] == sim_argv(seq, s, color=True)
+
+
 def test_a_run_is_finished_only_if_complete_with_the_same_options_and_weights(tmp_path):
     options, bag = RunOptions(frontend="clear-ir", resize=0.5), tmp_path / "seq.bag"
     made = run_record(options, bag, "ab12")

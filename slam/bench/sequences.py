@@ -35,6 +35,10 @@ def read_json(path: Path) -> dict | None:
         return None
 
 
+def _without_color(argv: list[str]) -> list[str]:
+    return [a for a in argv if a != "--no-color"]
+
+
 def rendered(folder: Path, argv: list[str]) -> bool:
     """Whether `folder` holds a complete render made with these `slam sim` options (one with colour serves a
     request without)."""
@@ -42,8 +46,7 @@ def rendered(folder: Path, argv: list[str]) -> bool:
     if record is None or meta is None or meta.get("interrupted") or not (folder / "seq.bag").is_file():
         return False
     have = record.get("argv", [])
-    strip = [a for a in argv if a != "--no-color"]
-    return [a for a in have if a != "--no-color"] == strip and ("--no-color" in argv or "--no-color" not in have)
+    return _without_color(have) == _without_color(argv) and ("--no-color" in argv or "--no-color" not in have)
 
 
 def keep_out_of_git(cache: Path) -> None:
@@ -64,6 +67,10 @@ def render(sequence: Sequence, settings: Settings, color: bool, log) -> Path | N
     argv = sim_argv(sequence, settings, color)
     if rendered(folder, argv):
         return folder / "seq.bag"
+    record = read_json(folder / SIM_RECORD)
+    if record is not None and _without_color(record.get("argv", [])) == _without_color(argv):
+        log(f"{sequence.name}: the cached render has no colour stream, which a colour frontend needs; "
+            "rendering it again with colour")
     (folder / SIM_RECORD).unlink(missing_ok=True)
     parser = argparse.ArgumentParser(prog="slam sim")
     sim.configure(parser)
