@@ -189,9 +189,10 @@ def align(reference: DepthPyramid, current: DepthPyramid, T_ref_cur: np.ndarray,
           options: DepthOdometryOptions = DepthOdometryOptions(), dt_s: float = 0.2) -> DepthAlignment:
     """The pose of the current frame in the reference frame's camera, refined from T_ref_cur; along directions the
     geometry leaves free (solution remapping, Zhang, Kaess & Singh 2016) it keeps the guess. ICP runs from the guess
-    and, where the coarse yaw search prefers another turn, from that too; the alignment that explains more of the
-    frame's inliers more closely (lower rmse) wins (the coarsest depth alone sometimes prefers a wrong turn by a step). `dt_s`: seconds between the two
-    frames, which sizes the yaw search and the prior on the guess's translation (default: 5 fps)."""
+    and, where the coarse yaw search prefers another turn, from that too; the alignment whose inliers fit closer (lower
+    rmse) wins: the coarsest depth alone sometimes prefers a wrong turn by a step, and a pose slid along a wall keeps
+    more inliers, less closely. `dt_s`: seconds between the two frames, which sizes the yaw search and the prior on
+    the guess's translation (default: 5 fps)."""
     T0 = orthonormalised(T_ref_cur)
     sigma = 0.5 * options.guess_accel * dt_s ** 2 if dt_s > 0 else 0.0
     result = _refine(reference, current, T0, T0, options, sigma)
