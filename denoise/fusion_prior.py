@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from datasets.camera import Camera
+from denoise.ambient import is_lit
 from denoise.base import TorchDenoiser
 from denoise.fusion import DotFusion
 
@@ -46,7 +47,8 @@ class FusionPriorDenoiser(TorchDenoiser):
     """A clear-ir network with `fused_input`, fed each frame with `ir-fusion`'s image of it as the last channel.
     Keeps the fusion's history: call reset() where a new recording starts. A frame without aligned depth (an image,
     a recording without depth) goes to `one_frame` instead, the paper's one-frame network, with a one-line warning
-    the first time: without depth there are no fused samples, and the fused network was not trained without them."""
+    the first time: without depth there are no fused samples, and the fused network was not trained without them.
+    So does a lit frame (denoise.ambient), with a one-line note the first time."""
 
     uses_depth = True
     without_depth = "fuses no frames: the paper's one-frame network (clear-ir) denoises each frame"
@@ -57,7 +59,7 @@ class FusionPriorDenoiser(TorchDenoiser):
         self.fusion = DotFusion()
         self.one_frame = one_frame
         self._fused: np.ndarray | None = None
-        self._warned = False
+        self._warned = self._warned_lit = False
 
     def reset(self) -> None:
         super().reset()
@@ -69,6 +71,13 @@ class FusionPriorDenoiser(TorchDenoiser):
         if depth_m is None or camera is None:
             self.fusion.reset()  # the history is of frames before a gap in the depth: gone stale
             return self(image)
+        if is_lit(self._checked(image)):  # ambient light shows the whole scene: the fused dots would only replace
+            self.fusion.reset()  # it (SSIM 0.76 against the paper network's 0.95, docs/denoiser-dark.md); the history
+            if not self._warned_lit:  # restarts when the lights go out
+                self._warned_lit = True
+                print(f"{self.name}: lit frames (ambient light between the dots): the paper's one-frame network "
+                      f"({self.one_frame.name}) denoises them", file=sys.stderr)
+            return self.one_frame(image)
         self._fused = self.fusion.denoise_view(self._checked(image), depth_m, camera, t)
         try:
             return self(image)

@@ -9,10 +9,12 @@ import torch
 
 from datasets.errors import InputError
 from datasets.pairs import pairs_from_frames
+from denoise.ambient import is_lit
 from denoise.fusion import DotFusion
 from denoise.fusion_prior import fused_images
 from denoise.onnx_runtime import OnnxModel, onnxruntime_available
 from denoise.registry import make_denoiser
+from denoise.synthetic import dot_pattern, dotted_ir
 from denoise.train import TrainConfig, train
 from denoise.train_data import CropDataset, CropSource, load_sources
 from denoise.weights import build_model, load_weights, save_weights, with_prior
@@ -69,6 +71,25 @@ def test_a_frame_without_depth_goes_to_the_papers_one_frame_network_with_one_war
     assert np.array_equal(denoiser(ir), paper(ir))  # an image alone: the same
     assert capsys.readouterr().err.count("without aligned depth") == 1
 
+
+
+def test_a_lit_frame_goes_to_the_papers_one_frame_network_and_ends_the_fused_history(tmp_path, capsys):
+    """Ambient light shows the scene whole between the dots: the fused samples would only replace it."""
+    rig, frames = wall_with_box(2)
+    denoiser = make_denoiser("clear-ir", fusion_weights(tmp_path / "f.pt"), backend="torch")
+    paper = make_denoiser("clear-ir", backend="torch")
+    ir, depth, albedo = frames[0]
+    dark_out = denoiser.denoise_view(ir, depth, rig.ir1)
+    assert denoiser.fusion._history and not np.array_equal(dark_out, paper(ir))
+    lit = dotted_ir(albedo / 230.0, dot_pattern(*ir.shape, np.random.default_rng(1)), 1.0, 0.35,
+                    np.random.default_rng(2))
+    assert is_lit(lit) and not is_lit(ir)
+    for _ in range(2):
+        assert np.array_equal(denoiser.denoise_view(lit, depth, rig.ir1), paper(lit))
+    assert not denoiser.fusion._history  # the lights went on: the history restarts when they go out
+    denoiser.denoise_view(frames[1][0], frames[1][1], rig.ir1)
+    assert len(denoiser.fusion._history) == 1
+    assert capsys.readouterr().err.count("lit frames") == 1
 
 @pytest.mark.skipif(not onnxruntime_available(), reason="onnxruntime not installed")
 def test_the_fusion_network_exports_to_onnx_with_the_same_output(tmp_path):
