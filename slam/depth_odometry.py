@@ -29,7 +29,10 @@ class DepthOdometryOptions:
     # fastest turns of the paper's recordings), scored at the coarsest level: ±12° at 5 fps, ±2° at 30 Hz. A search
     # as wide at 30 Hz as at 5 fps found wrong minima in corners (docs/robustness.md)
     turn_step_dps: float = 15.0  # × the frame interval: 3° steps at 5 fps, 0.5° at 30 Hz
-    min_inlier_share: float = 0.7  # of the current frame's points, at the finest level
+    min_inlier_share: float = 0.7  # of the current frame's points that land on a reference pixel with depth, at the
+    # finest level; counted over all of them, a turn under doubled depth noise (the view and its holes moving on) put
+    # converged alignments at 0.69 and handed their frames to a features-only pose 5-30 cm off (docs/robustness.md)
+    min_overlap_share: float = 0.5  # and at least this share of them lands on such a pixel
     min_constraint: float = 0.018  # eigenvalue of the per-point information below which a direction is left free
     guess_accel: float = 2.0  # m/s²: the guess's translation is trusted to ½·a·dt² (1.1 mm at 30 Hz, 4 cm at 5 fps), a
     # prior weighed against the depth at the coarse levels (SlamConfig.free_motion_accel sets it in `slam run`)
@@ -72,7 +75,7 @@ class DepthPyramid:
 class DepthAlignment:
     T_ref_cur: np.ndarray
     n_inliers: int
-    inlier_share: float
+    inlier_share: float  # of the current frame's points
     rmse_m: float
     constraint: float  # smallest eigenvalue of the per-point information matrix
     ok: bool
@@ -137,6 +140,7 @@ def depth_pyramid(depth_m: np.ndarray, K: np.ndarray, options: DepthOdometryOpti
 class _Step:
     T: np.ndarray
     n_inliers: int
+    n_partnered: int  # points on a reference pixel with depth, inliers or not
     rmse_m: float
     eigval: np.ndarray  # of the per-point information matrix at the last linearisation
     eigvec: np.ndarray
@@ -151,8 +155,8 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, T0: np.ndarray, it
     step = None
     h, w = ref.valid.shape
     for _ in range(iterations):
-        H, g, n, rmse = normal_equations(src, T, ref.K, ref.flat_vertex, ref.flat_normal, ref.flat_valid, w, h,
-                                         max_distance)
+        H, g, n, rmse, partnered = normal_equations(src, T, ref.K, ref.flat_vertex, ref.flat_normal, ref.flat_valid,
+                                                    w, h, max_distance)
         if n < 6:
             return None
         eigval, eigvec = np.linalg.eigh(H / n)
@@ -163,7 +167,7 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, T0: np.ndarray, it
             H, g = H + weight, g + weight @ se3_log(T @ invert(T0))
         delta = -V @ np.linalg.solve(V.T @ H @ V + 1e-9 * np.eye(V.shape[1]), V.T @ g)  # within the constrained span
         T = se3_exp(delta) @ T
-        step = _Step(T, n, rmse, eigval, eigvec)
+        step = _Step(T, n, partnered, rmse, eigval, eigvec)
         if np.abs(delta).max() < 1e-6:
             break
     return step
@@ -232,9 +236,12 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
         step = _iterate(reference.levels[last], src, T, T0, options.iterations[last], options.max_distance_m[last],
                         options.min_constraint, 0.0) or step
     share = step.n_inliers / max(len(src), 1)
+    agreeing = step.n_inliers / max(step.n_partnered, 1)
+    overlap = step.n_partnered / max(len(src), 1)
     free = step.eigval < options.min_constraint
     # a free direction that is mostly rotation: the guess's turn rate decided it, and that is what a motion model gets
     # wrong (the start and end of a turn); a free translation keeps the guess's speed, which a robot holds
     turn_free = bool(np.any(np.linalg.norm(step.eigvec[:3, free], axis=0) > 0.5))
     return DepthAlignment(step.T, step.n_inliers, share, step.rmse_m, float(step.eigval[0]),
-                          share >= options.min_inlier_share and not turn_free, step.eigvec[:, free])
+                          agreeing >= options.min_inlier_share and overlap >= options.min_overlap_share
+                          and not turn_free, step.eigvec[:, free])

@@ -35,20 +35,23 @@ def _project(x: float, y: float, z: float, fx: float, fy: float, cx: float, cy: 
 @numba.njit(cache=True, nogil=True)
 def normal_equations(src: np.ndarray, T: np.ndarray, K: np.ndarray, vertex: np.ndarray, normal: np.ndarray,
                      valid: np.ndarray, width: int, height: int, max_distance: float,
-                     ) -> tuple[np.ndarray, np.ndarray, int, float]:
+                     ) -> tuple[np.ndarray, np.ndarray, int, float, int]:
     """Huber-weighted Gauss-Newton system (H, g) of the point-to-plane error of src (N×3, current camera) moved by
     T into the reference camera, projectively associated with the reference's flat vertex/normal/valid maps; with
-    the number of correspondences and their RMSE. The Jacobian is for the left perturbation T ← exp(δ)·T."""
+    the number of correspondences, their RMSE, and the number of points that land on a valid reference pixel at all
+    (a correspondence or too far from it). The Jacobian is for the left perturbation T ← exp(δ)·T."""
     n = src.shape[0]
     residual = np.empty(n)
     jacobian = np.empty((n, 6))
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     m = 0
+    partnered = 0
     for i in range(n):
         x, y, z = _moved(T, src, i)
         pixel = _project(x, y, z, fx, fy, cx, cy, width, height)
         if pixel < 0 or not valid[pixel]:
             continue
+        partnered += 1
         dx, dy, dz = x - vertex[pixel, 0], y - vertex[pixel, 1], z - vertex[pixel, 2]
         if dx * dx + dy * dy + dz * dz >= max_distance * max_distance:
             continue
@@ -62,7 +65,7 @@ def normal_equations(src: np.ndarray, T: np.ndarray, K: np.ndarray, vertex: np.n
     H = np.zeros((6, 6))
     g = np.zeros(6)
     if m == 0:
-        return H, g, 0, np.inf
+        return H, g, 0, np.inf, partnered
     r = residual[:m]
     scale = 1.4826 * np.median(np.abs(r)) + 1e-4
     threshold = 1.345 * scale  # Huber at 1.345 σ of a robust (MAD) scale
@@ -79,7 +82,7 @@ def normal_equations(src: np.ndarray, T: np.ndarray, K: np.ndarray, vertex: np.n
     for a in range(6):
         for b in range(a):
             H[a, b] = H[b, a]
-    return H, g, m, np.sqrt(squares / m)
+    return H, g, m, np.sqrt(squares / m), partnered
 
 
 @numba.njit(cache=True, nogil=True)

@@ -46,6 +46,19 @@ def test_recovers_a_step_and_a_missed_turn_where_three_planes_are_seen():
         assert t_err < 0.005 and r_err < 0.1, (t_err, r_err)
 
 
+def test_a_turn_that_takes_part_of_the_view_away_is_judged_on_the_part_both_frames_see():
+    """A 30° turn: 44 % of the frame's points land outside the reference's view. The rest agree, so the alignment
+    holds (counted over every point, its share of 0.56 was refused); past half the view gone, it is refused."""
+    T_a = look_at(np.array([0.0, 0.0, 1.2]), [3.0, 3.0, 0.4])
+    options = DepthOdometryOptions(turn_search_dps=0)
+    step = se3_exp(np.array([0.0, np.radians(30.0), 0.0, 0.0, 0.0, 0.05]))
+    result = align(pyramid_at(T_a, 1), pyramid_at(T_a @ step, 2), step, options)
+    t_err, r_err = errors(result.T_ref_cur, step)
+    assert result.inlier_share < options.min_inlier_share
+    assert result.ok and t_err < 0.005 and r_err < 0.1, (t_err, r_err)
+    far = se3_exp(np.array([0.0, np.radians(55.0), 0.0, 0.0, 0.0, 0.05]))
+    assert not align(pyramid_at(T_a, 1), pyramid_at(T_a @ far, 2), far, options).ok
+
 def test_a_wrong_pick_of_the_yaw_search_does_not_override_a_good_guess(monkeypatch):
     """The coarsest depth alone sometimes prefers a wrong turn; ICP also runs from the guess itself, and the
     alignment whose inliers fit closer wins (here the search is made to pick a 25° wrong turn)."""

@@ -39,9 +39,9 @@ def test_compiled_normal_equations_equal_the_numpy_system():
         threshold = 1.345 * (1.4826 * np.median(np.abs(r)) + 1e-4)
         Jw = J * np.minimum(1.0, threshold / np.maximum(np.abs(r), 1e-12))[:, None]
 
-        H, g, count, rmse = normal_equations(src, T, ref.K, ref.flat_vertex, ref.flat_normal, ref.flat_valid, w, h,
-                                             0.05)
-        assert count == len(r) > 1000
+        H, g, count, rmse, partners = normal_equations(src, T, ref.K, ref.flat_vertex, ref.flat_normal,
+                                                       ref.flat_valid, w, h, 0.05)
+        assert count == len(r) > 1000 and partners == partnered.sum() >= count
         np.testing.assert_allclose(H, Jw.T @ J, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(g, Jw.T @ r, rtol=1e-9, atol=1e-12)
         assert np.isclose(rmse, np.sqrt(np.mean(r * r)))
