@@ -17,6 +17,9 @@ from slam.geometry import invert, orthonormalised, se3_exp, se3_log
 from slam.point_to_plane import normal_equations, truncated_cost
 
 
+NULL_SHARE = 1e-4  # a direction seen this much less than a level's best is numerically null: no step along it
+
+
 @dataclass(frozen=True)
 class DepthOdometryOptions:
     finest_width: int = 160  # px: the depth image is halved until it is this wide (160×120 from 640×480)
@@ -92,14 +95,33 @@ def _halve(z: np.ndarray) -> np.ndarray:
     return np.where((lo > 0) & (hi - lo <= 0.05 * mean), mean, np.float32(0))
 
 
+def _surface_smoothed(z: np.ndarray) -> np.ndarray:
+    """Depth whose inverse is averaged over each pixel's 3×3 neighbours on its own surface (within 5 % of its depth,
+    _halve's one-surface test): inverse depth is linear in the pixel on a plane, so a plane stays one."""
+    h, w = z.shape
+    padded = np.pad(z, 1)
+    total, count = np.zeros_like(z), np.zeros_like(z)
+    for dy in range(3):
+        for dx in range(3):
+            n = padded[dy:dy + h, dx:dx + w]
+            same = (n > 0) & (np.abs(n - z) <= 0.05 * z)
+            total += np.where(same, 1.0 / np.where(same, n, 1.0), 0.0).astype(z.dtype)
+            count += same
+    return np.where((z > 0) & (count > 0), count / np.maximum(total, 1e-12), 0.0).astype(z.dtype)
+
+
 def _level(z: np.ndarray, K: np.ndarray) -> DepthLevel:
+    """Vertices of the depth as measured; normals of the surface-smoothed depth: a point-to-plane Jacobian built from
+    noisy normals biases the fit along what the geometry sees weakly (errors in the regressors; docs/robustness.md)."""
     h, w = z.shape
     u = np.arange(w, dtype=np.float32)[None, :]
     v = np.arange(h, dtype=np.float32)[:, None]
     V = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=2).astype(np.float32)
+    zs = _surface_smoothed(z)
+    Vs = np.stack([(u - K[0, 2]) * zs / K[0, 0], (v - K[1, 2]) * zs / K[1, 1], zs], axis=2).astype(np.float32)
     dx, dy = np.zeros_like(V), np.zeros_like(V)
-    dx[:, 1:-1] = V[:, 2:] - V[:, :-2]
-    dy[1:-1] = V[2:] - V[:-2]
+    dx[:, 1:-1] = Vs[:, 2:] - Vs[:, :-2]
+    dy[1:-1] = Vs[2:] - Vs[:-2]
     N = np.cross(dx, dy)
     norm = np.linalg.norm(N, axis=2)
     has = z > 0
@@ -160,7 +182,9 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, T0: np.ndarray, it
         if n < 6:
             return None
         eigval, eigvec = np.linalg.eigh(H / n)
-        constrained = eigval >= min_constraint  # no step along a direction the geometry leaves free
+        # no step along a direction the geometry leaves free, nor, at any level, along a numerically null one (with
+        # normals of the smoothed depth a lone wall's roll is null, not noise)
+        constrained = (eigval >= min_constraint) & (eigval >= NULL_SHARE * eigval[-1])
         V = eigvec[:, constrained]
         if guess_sigma_m > 0:  # MAP: Σr² + (rmse/σ)²·|v − v0|², v the twist's translation (to first order from T0)
             weight = np.diag([0.0, 0, 0, 1, 1, 1]) * (rmse / guess_sigma_m) ** 2

@@ -59,6 +59,31 @@ def test_a_turn_that_takes_part_of_the_view_away_is_judged_on_the_part_both_fram
     far = se3_exp(np.array([0.0, np.radians(55.0), 0.0, 0.0, 0.0, 0.05]))
     assert not align(pyramid_at(T_a, 1), pyramid_at(T_a @ far, 2), far, options).ok
 
+def test_depth_noise_does_not_constrain_the_directions_a_lone_wall_leaves_free():
+    """A wall 3 m ahead under stereo noise (σz = 0.001·z², 9 mm, independent per pixel): sliding along it and
+    turning about its normal are free. Normals of the raw noisy depth read them as constrained (eigenvalues 0.03,
+    0.03, 0.12 on seed 0: noise in the regressors, which also biases the fit along them); those of the
+    surface-smoothed depth leave them free (0.003, 0.003, 0.010), on every seed. The depth along the
+    normal stays measured, and the smoothing leaves a plane a plane and does not cross a depth edge."""
+    from slam.point_to_plane import normal_equations
+
+    K = CAM.K
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        z = (3.0 + 0.001 * 9.0 * rng.standard_normal((120, 160))).astype(np.float32)
+        level = depth_odometry._level(z, depth_odometry._scaled_K(K, 0.5))
+        src = level.sources(2)
+        h, w = level.valid.shape
+        H, _, n, _, _ = normal_equations(src, np.eye(4), level.K, level.flat_vertex, level.flat_normal,
+                                         level.flat_valid, w, h, 0.1)
+        eigval = np.linalg.eigvalsh(H / n)
+        assert (eigval[:3] < DepthOdometryOptions().min_constraint).all() and eigval[-1] > 0.5, eigval
+    u = np.arange(160, dtype=np.float32)[None, :]
+    plane = np.broadcast_to(1.0 / (0.4 + 0.001 * u), (120, 160)).astype(np.float32)  # a slanted wall
+    np.testing.assert_allclose(depth_odometry._surface_smoothed(plane)[1:-1, 1:-1], plane[1:-1, 1:-1], rtol=1e-5)
+    step = np.where(u < 80, 1.0, 2.0) * np.ones((120, 1), np.float32)
+    np.testing.assert_array_equal(depth_odometry._surface_smoothed(step), step)
+
 def test_a_wrong_pick_of_the_yaw_search_does_not_override_a_good_guess(monkeypatch):
     """The coarsest depth alone sometimes prefers a wrong turn; ICP also runs from the guess itself, and the
     alignment whose inliers fit closer wins (here the search is made to pick a 25° wrong turn)."""
@@ -219,7 +244,8 @@ def test_no_level_slides_along_a_wall_it_cannot_see(monkeypatch):
 def test_at_30_hz_a_coarse_level_keeps_the_guess_along_a_wall_it_cannot_see():
     """A coarse level steps in every direction (the finest decides what is free), weighed against the prior on the
     guess's translation (σ = ½·a·dt², 1.1 mm at 30 Hz): along a wall it cannot see it keeps the guess, and it still
-    measures the distance to the wall. Without the prior it slides on its noise."""
+    measures the distance to the wall. Without the prior it holds too: the normals of the smoothed depth see the
+    wall's own directions 10⁴ times less than its normal, numerically null, and no level steps along those."""
     T_a = look_at(np.array([2.2, 0.0, 1.3]), [3.0, 0.0, 1.3])  # 0.8 m from the +x wall: nothing else in view
     truth = se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.02]))  # 2 cm towards the wall
     guess = se3_exp(np.array([0.0, 0.0, 0.0, -0.01, 0.0, 0.0]))  # 1 cm sideways, no forward motion
@@ -230,4 +256,4 @@ def test_at_30_hz_a_coarse_level_keeps_the_guess_along_a_wall_it_cannot_see():
     assert held[1] == pytest.approx(0.0, abs=0.002)
     assert held[2] == pytest.approx(0.02, abs=0.003)  # along its normal: the depth
     free = depth_odometry._iterate(ref, cur.sources(1), guess, guess, 4, 0.2, 0.0, 0.0).T[:3, 3]
-    assert np.abs(free[:2] - [-0.01, 0.0]).max() > 0.002  # without the prior the level slides on its noise
+    assert np.abs(free[:2] - [-0.01, 0.0]).max() < 0.002 and free[2] == pytest.approx(0.02, abs=0.003)
