@@ -17,6 +17,9 @@ from slam.geometry import invert, orthonormalised, se3_exp, se3_log
 from slam.point_to_plane import normal_equations, truncated_cost
 
 
+NULL_SHARE = 1e-4  # a direction seen this much less than a level's best is numerically null: no step along it
+
+
 @dataclass(frozen=True)
 class DepthOdometryOptions:
     finest_width: int = 160  # px: the depth image is halved until it is this wide (160×120 from 640×480)
@@ -29,7 +32,10 @@ class DepthOdometryOptions:
     # fastest turns of the paper's recordings), scored at the coarsest level: ±12° at 5 fps, ±2° at 30 Hz. A search
     # as wide at 30 Hz as at 5 fps found wrong minima in corners (docs/robustness.md)
     turn_step_dps: float = 15.0  # × the frame interval: 3° steps at 5 fps, 0.5° at 30 Hz
-    min_inlier_share: float = 0.7  # of the current frame's points, at the finest level
+    min_inlier_share: float = 0.7  # of the current frame's points that land on a reference pixel with depth, at the
+    # finest level; counted over all of them, a turn under doubled depth noise (the view and its holes moving on) put
+    # converged alignments at 0.69 and handed their frames to a features-only pose 5-30 cm off (docs/robustness.md)
+    min_overlap_share: float = 0.5  # and at least this share of them lands on such a pixel
     min_constraint: float = 0.018  # eigenvalue of the per-point information below which a direction is left free
     guess_accel: float = 2.0  # m/s²: the guess's translation is trusted to ½·a·dt² (1.1 mm at 30 Hz, 4 cm at 5 fps), a
     # prior weighed against the depth at the coarse levels (SlamConfig.free_motion_accel sets it in `slam run`)
@@ -72,7 +78,7 @@ class DepthPyramid:
 class DepthAlignment:
     T_ref_cur: np.ndarray
     n_inliers: int
-    inlier_share: float
+    inlier_share: float  # of the current frame's points
     rmse_m: float
     constraint: float  # smallest eigenvalue of the per-point information matrix
     ok: bool
@@ -89,14 +95,33 @@ def _halve(z: np.ndarray) -> np.ndarray:
     return np.where((lo > 0) & (hi - lo <= 0.05 * mean), mean, np.float32(0))
 
 
+def _surface_smoothed(z: np.ndarray) -> np.ndarray:
+    """Depth whose inverse is averaged over each pixel's 3×3 neighbours on its own surface (within 5 % of its depth,
+    _halve's one-surface test): inverse depth is linear in the pixel on a plane, so a plane stays one."""
+    h, w = z.shape
+    padded = np.pad(z, 1)
+    total, count = np.zeros_like(z), np.zeros_like(z)
+    for dy in range(3):
+        for dx in range(3):
+            n = padded[dy:dy + h, dx:dx + w]
+            same = (n > 0) & (np.abs(n - z) <= 0.05 * z)
+            total += np.where(same, 1.0 / np.where(same, n, 1.0), 0.0).astype(z.dtype)
+            count += same
+    return np.where((z > 0) & (count > 0), count / np.maximum(total, 1e-12), 0.0).astype(z.dtype)
+
+
 def _level(z: np.ndarray, K: np.ndarray) -> DepthLevel:
+    """Vertices of the depth as measured; normals of the surface-smoothed depth: a point-to-plane Jacobian built from
+    noisy normals biases the fit along what the geometry sees weakly (errors in the regressors; docs/robustness.md)."""
     h, w = z.shape
     u = np.arange(w, dtype=np.float32)[None, :]
     v = np.arange(h, dtype=np.float32)[:, None]
     V = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=2).astype(np.float32)
+    zs = _surface_smoothed(z)
+    Vs = np.stack([(u - K[0, 2]) * zs / K[0, 0], (v - K[1, 2]) * zs / K[1, 1], zs], axis=2).astype(np.float32)
     dx, dy = np.zeros_like(V), np.zeros_like(V)
-    dx[:, 1:-1] = V[:, 2:] - V[:, :-2]
-    dy[1:-1] = V[2:] - V[:-2]
+    dx[:, 1:-1] = Vs[:, 2:] - Vs[:, :-2]
+    dy[1:-1] = Vs[2:] - Vs[:-2]
     N = np.cross(dx, dy)
     norm = np.linalg.norm(N, axis=2)
     has = z > 0
@@ -137,6 +162,7 @@ def depth_pyramid(depth_m: np.ndarray, K: np.ndarray, options: DepthOdometryOpti
 class _Step:
     T: np.ndarray
     n_inliers: int
+    n_partnered: int  # points on a reference pixel with depth, inliers or not
     rmse_m: float
     eigval: np.ndarray  # of the per-point information matrix at the last linearisation
     eigvec: np.ndarray
@@ -151,19 +177,21 @@ def _iterate(ref: DepthLevel, src: np.ndarray, T: np.ndarray, T0: np.ndarray, it
     step = None
     h, w = ref.valid.shape
     for _ in range(iterations):
-        H, g, n, rmse = normal_equations(src, T, ref.K, ref.flat_vertex, ref.flat_normal, ref.flat_valid, w, h,
-                                         max_distance)
+        H, g, n, rmse, partnered = normal_equations(src, T, ref.K, ref.flat_vertex, ref.flat_normal, ref.flat_valid,
+                                                    w, h, max_distance)
         if n < 6:
             return None
         eigval, eigvec = np.linalg.eigh(H / n)
-        constrained = eigval >= min_constraint  # no step along a direction the geometry leaves free
+        # no step along a direction the geometry leaves free, nor, at any level, along a numerically null one (with
+        # normals of the smoothed depth a lone wall's roll is null, not noise)
+        constrained = (eigval >= min_constraint) & (eigval >= NULL_SHARE * eigval[-1])
         V = eigvec[:, constrained]
         if guess_sigma_m > 0:  # MAP: Σr² + (rmse/σ)²·|v − v0|², v the twist's translation (to first order from T0)
             weight = np.diag([0.0, 0, 0, 1, 1, 1]) * (rmse / guess_sigma_m) ** 2
             H, g = H + weight, g + weight @ se3_log(T @ invert(T0))
         delta = -V @ np.linalg.solve(V.T @ H @ V + 1e-9 * np.eye(V.shape[1]), V.T @ g)  # within the constrained span
         T = se3_exp(delta) @ T
-        step = _Step(T, n, rmse, eigval, eigvec)
+        step = _Step(T, n, partnered, rmse, eigval, eigvec)
         if np.abs(delta).max() < 1e-6:
             break
     return step
@@ -232,9 +260,12 @@ def _refine(reference: DepthPyramid, current: DepthPyramid, T: np.ndarray, T0: n
         step = _iterate(reference.levels[last], src, T, T0, options.iterations[last], options.max_distance_m[last],
                         options.min_constraint, 0.0) or step
     share = step.n_inliers / max(len(src), 1)
+    agreeing = step.n_inliers / max(step.n_partnered, 1)
+    overlap = step.n_partnered / max(len(src), 1)
     free = step.eigval < options.min_constraint
     # a free direction that is mostly rotation: the guess's turn rate decided it, and that is what a motion model gets
     # wrong (the start and end of a turn); a free translation keeps the guess's speed, which a robot holds
     turn_free = bool(np.any(np.linalg.norm(step.eigvec[:3, free], axis=0) > 0.5))
     return DepthAlignment(step.T, step.n_inliers, share, step.rmse_m, float(step.eigval[0]),
-                          share >= options.min_inlier_share and not turn_free, step.eigvec[:, free])
+                          agreeing >= options.min_inlier_share and overlap >= options.min_overlap_share
+                          and not turn_free, step.eigvec[:, free])
