@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from slam.geometry import invert, orthonormalised, se3_exp, se3_log
-from slam.point_to_plane import normal_equations, truncated_cost
+from slam.point_to_plane import normal_equations, surface_smoothed, truncated_cost
 
 
 NULL_SHARE = 1e-4  # a direction seen this much less than a level's best is numerically null: no step along it
@@ -95,21 +95,6 @@ def _halve(z: np.ndarray) -> np.ndarray:
     return np.where((lo > 0) & (hi - lo <= 0.05 * mean), mean, np.float32(0))
 
 
-def _surface_smoothed(z: np.ndarray) -> np.ndarray:
-    """Depth whose inverse is averaged over each pixel's 3×3 neighbours on its own surface (within 5 % of its depth,
-    _halve's one-surface test): inverse depth is linear in the pixel on a plane, so a plane stays one."""
-    h, w = z.shape
-    padded = np.pad(z, 1)
-    total, count = np.zeros_like(z), np.zeros_like(z)
-    for dy in range(3):
-        for dx in range(3):
-            n = padded[dy:dy + h, dx:dx + w]
-            same = (n > 0) & (np.abs(n - z) <= 0.05 * z)
-            total += np.where(same, 1.0 / np.where(same, n, 1.0), 0.0).astype(z.dtype)
-            count += same
-    return np.where((z > 0) & (count > 0), count / np.maximum(total, 1e-12), 0.0).astype(z.dtype)
-
-
 def _level(z: np.ndarray, K: np.ndarray) -> DepthLevel:
     """Vertices of the depth as measured; normals of the surface-smoothed depth: a point-to-plane Jacobian built from
     noisy normals biases the fit along what the geometry sees weakly (errors in the regressors; docs/robustness.md)."""
@@ -117,7 +102,7 @@ def _level(z: np.ndarray, K: np.ndarray) -> DepthLevel:
     u = np.arange(w, dtype=np.float32)[None, :]
     v = np.arange(h, dtype=np.float32)[:, None]
     V = np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=2).astype(np.float32)
-    zs = _surface_smoothed(z)
+    zs = surface_smoothed(z)
     Vs = np.stack([(u - K[0, 2]) * zs / K[0, 0], (v - K[1, 2]) * zs / K[1, 1], zs], axis=2).astype(np.float32)
     dx, dy = np.zeros_like(V), np.zeros_like(V)
     dx[:, 1:-1] = Vs[:, 2:] - Vs[:, :-2]

@@ -105,9 +105,34 @@ def truncated_cost(src: np.ndarray, T: np.ndarray, K: np.ndarray, vertex: np.nda
     return cost
 
 
+@numba.njit(cache=True, nogil=True)
+def surface_smoothed(z: np.ndarray) -> np.ndarray:
+    """Depth whose inverse is averaged over each pixel's 3×3 neighbours on its own surface (within 5 % of its depth,
+    the pyramid's one-surface test): inverse depth is linear in the pixel on a plane, so a plane stays one. Normals of
+    it, not of the noisy depth, build depth odometry's Jacobian (slam/depth_odometry.py)."""
+    h, w = z.shape
+    out = np.zeros_like(z)
+    for v in range(h):
+        for u in range(w):
+            zc = z[v, u]
+            if zc <= 0:
+                continue
+            total, count = np.float32(0.0), np.float32(0.0)  # float32 throughout, as the depth
+            for dv in range(max(v - 1, 0), min(v + 2, h)):
+                for du in range(max(u - 1, 0), min(u + 2, w)):
+                    zn = z[dv, du]
+                    if zn > 0 and abs(zn - zc) <= np.float32(0.05) * zc:
+                        total += np.float32(1.0) / zn
+                        count += np.float32(1.0)
+            out[v, u] = count / total
+    return out
+
+
+
 def load_compiled() -> None:
-    """Load (or, on the first run after an install, compile) both kernels now, so the first frame's latency is the
+    """Load (or, on the first run after an install, compile) the kernels now, so the first frame's latency is the
     tracker's and not the compiler's (~0.4 s from the cache)."""
     point, pose, K = np.zeros((1, 3)), np.eye(4), np.eye(3)
     normal_equations(point, pose, K, point, point, np.zeros(1, dtype=np.bool_), 1, 1, 0.1)
     truncated_cost(point, pose, K, point, point, np.zeros(1, dtype=np.bool_), 1, 1, 0.1)
+    surface_smoothed(np.ones((2, 2), np.float32))

@@ -65,7 +65,7 @@ def test_depth_noise_does_not_constrain_the_directions_a_lone_wall_leaves_free()
     0.03, 0.12 on seed 0: noise in the regressors, which also biases the fit along them); those of the
     surface-smoothed depth leave them free (0.003, 0.003, 0.010), on every seed. The depth along the
     normal stays measured, and the smoothing leaves a plane a plane and does not cross a depth edge."""
-    from slam.point_to_plane import normal_equations
+    from slam.point_to_plane import normal_equations, surface_smoothed
 
     K = CAM.K
     for seed in range(5):
@@ -80,9 +80,9 @@ def test_depth_noise_does_not_constrain_the_directions_a_lone_wall_leaves_free()
         assert (eigval[:3] < DepthOdometryOptions().min_constraint).all() and eigval[-1] > 0.5, eigval
     u = np.arange(160, dtype=np.float32)[None, :]
     plane = np.broadcast_to(1.0 / (0.4 + 0.001 * u), (120, 160)).astype(np.float32)  # a slanted wall
-    np.testing.assert_allclose(depth_odometry._surface_smoothed(plane)[1:-1, 1:-1], plane[1:-1, 1:-1], rtol=1e-5)
+    np.testing.assert_allclose(surface_smoothed(plane)[1:-1, 1:-1], plane[1:-1, 1:-1], rtol=1e-5)
     step = np.where(u < 80, 1.0, 2.0) * np.ones((120, 1), np.float32)
-    np.testing.assert_array_equal(depth_odometry._surface_smoothed(step), step)
+    np.testing.assert_array_equal(surface_smoothed(step), step)
 
 def test_a_wrong_pick_of_the_yaw_search_does_not_override_a_good_guess(monkeypatch):
     """The coarsest depth alone sometimes prefers a wrong turn; ICP also runs from the guess itself, and the
