@@ -8,7 +8,6 @@ import argparse
 from pathlib import Path
 
 import cv2
-
 import numpy as np
 
 from datasets.sim.scenes import TEST_SCENES

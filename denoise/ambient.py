@@ -2,7 +2,7 @@
 
 The median of the frame's grey opening (the dots opened away: what ambient light shows between them) over the 99th
 percentile of what the opening removed (the dots' height). On the reserved rooms' renders it is 1.6-4.9 lit, 0.08-0.18
-at LL and under 0.02 at ELL (320×240; 640×480 alike), and 1.3-3.7 on the real lit office frames of shared/realir
+at LL and under 0.02 at ELL (320×240; 640×480 alike), and 1.0-4.3 on the three real lit office frames of shared/realir (at either size)
 (docs/denoiser-dark.md "Lit frames go to the paper's network"). `LIT_RATIO` lies between the clusters, in log scale.
 """
 from __future__ import annotations

@@ -71,14 +71,15 @@ class FusionPriorDenoiser(TorchDenoiser):
         if depth_m is None or camera is None:
             self.fusion.reset()  # the history is of frames before a gap in the depth: gone stale
             return self(image)
-        if is_lit(self._checked(image)):  # ambient light shows the whole scene: the fused dots would only replace
+        image = self._checked(image)
+        if is_lit(image):  # ambient light shows the whole scene: the fused dots would only replace
             self.fusion.reset()  # it (SSIM 0.76 against the paper network's 0.95, docs/denoiser-dark.md); the history
             if not self._warned_lit:  # restarts when the lights go out
                 self._warned_lit = True
                 print(f"{self.name}: lit frames (ambient light between the dots): the paper's one-frame network "
                       f"({self.one_frame.name}) denoises them", file=sys.stderr)
             return self.one_frame(image)
-        self._fused = self.fusion.denoise_view(self._checked(image), depth_m, camera, t)
+        self._fused = self.fusion.denoise_view(image, depth_m, camera, t)
         try:
             return self(image)
         finally:
